@@ -1,0 +1,63 @@
+"""Mass, centre of gravity and full inertia tensor of a body from its geometry (pure functions)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: core (flight controller, battery, frame centre) mass (kg)
+CORE_MASS = 0.25
+#: core box size along body x, y, z (m): 105 x 36 x 35 mm
+CORE_SIZE = (0.105, 0.036, 0.035)
+#: arm beam mass per metre (kg/m): carbon 1500 kg/m^3 * 5 mm * 10 mm
+BEAM_DENSITY = 0.075
+#: diagonal inertia floor of the paper's public code (kg m^2); reference-compatibility only
+PAPER_INERTIA_FLOOR = 0.01
+
+
+def mass_properties(positions: np.ndarray, motor_mass: float,
+                    core_mass: float = CORE_MASS, core_size=CORE_SIZE,
+                    beam_density: float = BEAM_DENSITY):
+    """Mass, CG and inertia about the CG of core box + rod arms + point motors.
+
+    Args:
+        positions: (n, 3) motor positions in the body frame (FRD, m), relative to the core centre;
+            each arm is a thin rod from the core centre to its motor.
+        motor_mass: mass of one motor with propeller (kg).
+    Returns:
+        (mass kg, cg (3,) m, inertia (3, 3) kg m^2 about the CG in body axes).
+    """
+    r = np.asarray(positions, dtype=float)
+    lengths = np.linalg.norm(r, axis=1)
+    beam_mass = beam_density * lengths
+    mass = core_mass + r.shape[0] * motor_mass + beam_mass.sum()
+    cg = (motor_mass * r.sum(axis=0) + (beam_mass[:, None] * r / 2).sum(axis=0)) / mass
+
+    eye = np.eye(3)
+    sx, sy, sz = core_size
+    inertia = core_mass / 12.0 * np.diag([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2])
+    inertia = inertia + core_mass * _parallel(-cg)
+    for ri, mb, li in zip(r, beam_mass, lengths):
+        inertia += motor_mass * _parallel(ri - cg)
+        if li > 0:
+            e = ri / li
+            inertia += mb * li**2 / 12.0 * (eye - np.outer(e, e)) + mb * _parallel(ri / 2 - cg)
+    return float(mass), cg, inertia
+
+
+def _parallel(d: np.ndarray) -> np.ndarray:
+    """Inertia of a unit point mass at offset d (3,): |d|^2 I - d d^T."""
+    return float(d @ d) * np.eye(3) - np.outer(d, d)
+
+
+def reference_hover_mass(lengths: np.ndarray) -> float:
+    """The simpler mass model the paper's public hover test used: 0.25 + 0.05 n + 0.01 sum l (kg)."""
+    lengths = np.asarray(lengths, dtype=float)
+    return 0.25 + 0.05 * lengths.size + 0.01 * float(lengths.sum())
+
+
+def clamp_inertia(inertia: np.ndarray, floor: float = PAPER_INERTIA_FLOOR) -> np.ndarray:
+    """The public code's clamp: each diagonal term raised to at least `floor` (kg m^2)."""
+    out = np.array(inertia, dtype=float, copy=True)
+    idx = np.diag_indices(3)
+    out[idx] = np.maximum(out[idx], floor)
+    return out

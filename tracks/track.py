@@ -1,0 +1,400 @@
+"""Race tracks: gates, bounds and start pose in the NED world frame, read from and written to TOML.
+
+Frames and units: world frame NED (x north, y east, z down), metres; yaw in radians about +z,
+0 = facing north, pi/2 = facing east. A gate's normal n = (cos yaw, sin yaw, 0) points in the
+direction it is flown through. Gates are numbered from 0, in the order they are to be passed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import numbers
+import os
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexsitl.errors import TrackError, TrackFileError
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+SCHEMA_VERSION = 1
+DEFAULT_GATE_SIZE = 2.0
+_PACKAGE = "hexsitl.tracks"
+
+Vec3 = tuple[float, float, float]
+
+
+class _Invalid(Exception):
+    """Internal: one problem with one field, turned into TrackError or TrackFileError by the caller."""
+
+    def __init__(self, field: str | None, problem: str):
+        super().__init__(field, problem)
+        self.field = field
+        self.problem = problem
+
+
+def _kind(value: Any) -> str:
+    """The TOML name of a value's type, for error messages."""
+    for types, name in ((bool, "a boolean"), (numbers.Integral, "an integer"),
+                        (numbers.Real, "a float"), (str, "a string"), (dict, "a table"),
+                        ((list, tuple, np.ndarray), "an array")):
+        if isinstance(value, types):
+            return name
+    return type(value).__name__
+
+
+def _number(value: Any, field: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise _Invalid(field, f"expected a number, got {_kind(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise _Invalid(field, f"must be a finite number, got {x}")
+    return x
+
+
+def _vec3(value: Any, field: str) -> Vec3:
+    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 3:
+        got = f"{len(value)} values" if isinstance(value, (list, tuple, np.ndarray)) else _kind(value)
+        raise _Invalid(field, f"expected an array of 3 numbers [x, y, z] in metres, got {got}")
+    return tuple(_number(v, f"{field}[{k}]") for k, v in enumerate(value))
+
+
+def _name(value: Any, field: str = "name") -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise _Invalid(field, f"expected a non-empty string, got {_kind(value)}")
+    if any(ord(c) < 32 or ord(c) == 127 for c in value):
+        raise _Invalid(field, "must not contain control characters (line breaks, tabs, ...)")
+    return value
+
+
+def _bool(value: Any, field: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise _Invalid(field, f"expected true or false, got {_kind(value)}")
+    return bool(value)
+
+
+def _table(value: Any, field: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
+    """Check that `value` is a table holding all `required` keys and no keys outside `optional`."""
+    if not isinstance(value, dict):
+        raise _Invalid(field, f"expected a table, got {_kind(value)}")
+    prefix = f"{field}." if field else ""
+    allowed = required + optional
+    for key in value:
+        if key not in allowed:
+            raise _Invalid(f"{prefix}{key}", f"unknown key; allowed keys here: {', '.join(allowed)}")
+    for key in required:
+        if key not in value:
+            raise _Invalid(f"{prefix}{key}", "missing required key")
+    return value
+
+
+def _gate_values(position: Any, yaw: Any, size: Any, field: str) -> tuple[Vec3, float, float]:
+    pos = _vec3(position, f"{field}.position")
+    yaw_f = _number(yaw, f"{field}.yaw")
+    size_f = _number(size, f"{field}.size")
+    if size_f <= 0.0:
+        raise _Invalid(f"{field}.size", f"must be a positive side length in metres, got {size_f}")
+    return pos, yaw_f, size_f
+
+
+def _outside(p: Vec3, lo: Vec3, hi: Vec3) -> str | None:
+    """Why `p` lies outside the box [lo, hi] (edges count as inside), or None."""
+    for axis, x, a, b in zip("xyz", p, lo, hi):
+        if not a <= x <= b:
+            return f"{axis} = {x} is outside the bounds [{a}, {b}]"
+    return None
+
+
+def _check_layout(gates: tuple, lo: Vec3, hi: Vec3, start: Vec3) -> None:
+    """Track-level rules: bounds ordered, >= 2 gates, every gate and the start inside the bounds."""
+    for axis, a, b in zip("xyz", lo, hi):
+        if not a < b:
+            raise _Invalid("bounds", f"min must be below max on every axis, but on {axis} min = {a} >= max = {b}")
+    if len(gates) < 2:
+        raise _Invalid("gates", f"a track needs at least 2 gates, got {len(gates)}")
+    for i, gate in enumerate(gates):
+        why = _outside(gate.position, lo, hi)
+        if why:
+            raise _Invalid(f"gates[{i}].position", why)
+    why = _outside(start, lo, hi)
+    if why:
+        raise _Invalid("start.position", why)
+
+
+@dataclasses.dataclass(frozen=True)
+class Gate:
+    """A square gate, flown through along its normal.
+
+    position: (3,) centre, NED world frame, metres.
+    yaw: heading of the normal n = (cos yaw, sin yaw, 0), radians.
+    size: side length in metres; the gate counts as passed when the drone crosses its plane
+        (the signed distance along n goes from < 0 to > 0) with every axis of
+        |p - position| < size / 2.
+    """
+
+    position: Vec3
+    yaw: float
+    size: float = DEFAULT_GATE_SIZE
+
+    def __post_init__(self):
+        try:
+            values = _gate_values(self.position, self.yaw, self.size, "gate")
+        except _Invalid as exc:
+            raise TrackError(f"{exc.field}: {exc.problem}") from None
+        for attr, value in zip(("position", "yaw", "size"), values):
+            object.__setattr__(self, attr, value)
+
+    @property
+    def normal(self) -> np.ndarray:
+        """(3,) unit normal (cos yaw, sin yaw, 0), the direction of flight through the gate."""
+        return np.array([math.cos(self.yaw), math.sin(self.yaw), 0.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class Track:
+    """A race track: gates passed in order, a box the drone must stay in, and a start pose.
+
+    name: label of the track.
+    gates: the gates in the order they are to be passed (at least 2).
+    bounds_min, bounds_max: (3,) corners of the allowed box, NED metres; leaving it ends an
+        episode. Every gate centre and the start lie inside (edges included).
+    start_position: (3,) NED metres; start_yaw: radians. The drone starts at rest.
+    loop: after the last gate the target goes back to the first.
+    Array views (read-only, float64): gate_positions (G, 3), gate_yaws (G,), gate_normals (G, 3),
+    gate_sizes (G,), bounds (2, 3).
+    """
+
+    name: str
+    gates: tuple[Gate, ...]
+    bounds_min: Vec3
+    bounds_max: Vec3
+    start_position: Vec3
+    start_yaw: float = 0.0
+    loop: bool = True
+
+    def __post_init__(self):
+        try:
+            gates = tuple(self.gates)
+            for i, gate in enumerate(gates):
+                if not isinstance(gate, Gate):
+                    raise _Invalid(f"gates[{i}]", f"expected a Gate, got {type(gate).__name__}")
+            values = dict(
+                name=_name(self.name), gates=gates,
+                bounds_min=_vec3(self.bounds_min, "bounds.min"),
+                bounds_max=_vec3(self.bounds_max, "bounds.max"),
+                start_position=_vec3(self.start_position, "start.position"),
+                start_yaw=_number(self.start_yaw, "start.yaw"),
+                loop=_bool(self.loop, "loop"),
+            )
+            _check_layout(gates, values["bounds_min"], values["bounds_max"], values["start_position"])
+        except _Invalid as exc:
+            raise TrackError(f"track {self.name!r}: {exc.field}: {exc.problem}") from None
+        for attr, value in values.items():
+            object.__setattr__(self, attr, value)
+
+    # -- array views ------------------------------------------------------------------------
+    @functools.cached_property
+    def gate_positions(self) -> np.ndarray:
+        """(G, 3) gate centres, NED metres."""
+        return _frozen([g.position for g in self.gates])
+
+    @functools.cached_property
+    def gate_yaws(self) -> np.ndarray:
+        """(G,) gate yaws, radians."""
+        return _frozen([g.yaw for g in self.gates])
+
+    @functools.cached_property
+    def gate_normals(self) -> np.ndarray:
+        """(G, 3) unit normals (cos yaw, sin yaw, 0)."""
+        yaw = self.gate_yaws
+        return _frozen(np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1))
+
+    @functools.cached_property
+    def gate_sizes(self) -> np.ndarray:
+        """(G,) gate side lengths, metres."""
+        return _frozen([g.size for g in self.gates])
+
+    @functools.cached_property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) rows bounds_min and bounds_max, NED metres."""
+        return _frozen([self.bounds_min, self.bounds_max])
+
+    @property
+    def n_gates(self) -> int:
+        return len(self.gates)
+
+    @property
+    def length(self) -> float:
+        """Length in metres of the straight path from gate to gate, back to gate 0 if the track loops."""
+        p = self.gate_positions
+        if self.loop:
+            p = np.concatenate([p, p[:1]])
+        return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+    def next_gate(self, index: int) -> int | None:
+        """Index of the gate after `index`, or None after the last gate of a track that does not loop."""
+        if index + 1 < self.n_gates:
+            return index + 1
+        return 0 if self.loop else None
+
+    def lift(self, altitude: float) -> Track:
+        """A copy moved `altitude` metres up (NED z decreases by `altitude`), bounds and start included."""
+        dz = float(altitude)
+
+        def up(p: Vec3) -> Vec3:
+            return (p[0], p[1], p[2] - dz)
+
+        return dataclasses.replace(
+            self, gates=tuple(dataclasses.replace(g, position=up(g.position)) for g in self.gates),
+            bounds_min=up(self.bounds_min), bounds_max=up(self.bounds_max),
+            start_position=up(self.start_position))
+
+    # -- serialisation ----------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The track as plain data in the TOML schema (lists and floats; exact round trip via from_dict)."""
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "name": self.name,
+            "loop": self.loop,
+            "start": {"position": list(self.start_position), "yaw": self.start_yaw},
+            "bounds": {"min": list(self.bounds_min), "max": list(self.bounds_max)},
+            "gates": [{"position": list(g.position), "yaw": g.yaw, "size": g.size} for g in self.gates],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str | os.PathLike | None = None) -> Track:
+        """Build a track from data in the TOML schema; raises TrackFileError naming `source` and the field."""
+        try:
+            return cls(**_parse(data))
+        except _Invalid as exc:
+            raise TrackFileError(source, exc.field, exc.problem) from None
+
+    def to_toml(self) -> str:
+        """The track as a commented, human-editable TOML document (floats written exactly)."""
+        out = [
+            "# hexsitl track. NED world frame (x north, y east, z down), metres.",
+            "# yaw in radians: 0 = facing north, pi/2 = facing east; gates are passed in order.",
+            f"schema_version = {SCHEMA_VERSION}",
+            f"name = {json.dumps(self.name, ensure_ascii=False)}",
+            f"loop = {'true' if self.loop else 'false'}",
+            "",
+            "[start]",
+            f"position = {_toml_vec(self.start_position)}",
+            f"yaw = {_toml_yaw(self.start_yaw)}",
+            "",
+            "[bounds]",
+            f"min = {_toml_vec(self.bounds_min)}",
+            f"max = {_toml_vec(self.bounds_max)}",
+        ]
+        for i, gate in enumerate(self.gates):
+            out += ["", f"[[gates]]  # gates[{i}]", f"position = {_toml_vec(gate.position)}",
+                    f"yaw = {_toml_yaw(gate.yaw)}", f"size = {gate.size!r}"]
+        return "\n".join(out) + "\n"
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the track as TOML to `path` (parent folders created); returns the path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.to_toml(), encoding="utf-8")
+        return path
+
+    @classmethod
+    def load(cls, name_or_path: str | os.PathLike) -> Track:
+        """Load a bundled track by name (see list_tracks()) or a track file by path."""
+        return load_track(name_or_path)
+
+
+def _frozen(values: Any) -> np.ndarray:
+    array = np.array(values, dtype=np.float64)
+    array.setflags(write=False)
+    return array
+
+
+def _toml_vec(v: Vec3) -> str:
+    return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+
+
+def _toml_yaw(yaw: float) -> str:
+    """repr of the yaw (exact), with a comment when it is a multiple of pi/2."""
+    k = yaw / (math.pi / 2)
+    note = f"  # {round(k)} * pi/2" if yaw != 0.0 and abs(k - round(k)) < 1e-12 else ""
+    return f"{yaw!r}{note}"
+
+
+def _parse(data: Any) -> dict[str, Any]:
+    """Validate data in the TOML schema and return Track keyword arguments; raises _Invalid."""
+    if not isinstance(data, dict):
+        raise _Invalid(None, f"expected a table at the top level, got {_kind(data)}")
+    if "schema_version" not in data:
+        raise _Invalid("schema_version", f"missing required key; this version of hexsitl reads schema_version = {SCHEMA_VERSION}")
+    version = data["schema_version"]
+    if isinstance(version, bool) or version != SCHEMA_VERSION:
+        raise _Invalid("schema_version", f"unsupported value {version!r}; this version of hexsitl reads {SCHEMA_VERSION}")
+    _table(data, "", ("schema_version", "name", "loop", "start", "bounds", "gates"))
+    start = _table(data["start"], "start", ("position", "yaw"))
+    bounds = _table(data["bounds"], "bounds", ("min", "max"))
+    raw_gates = data["gates"]
+    if not isinstance(raw_gates, (list, tuple)):
+        raise _Invalid("gates", f"expected an array of tables ([[gates]] sections), got {_kind(raw_gates)}")
+    gates = []
+    for i, raw in enumerate(raw_gates):
+        field = f"gates[{i}]"
+        raw = _table(raw, field, ("position", "yaw"), ("size",))
+        pos, yaw, size = _gate_values(raw["position"], raw["yaw"], raw.get("size", DEFAULT_GATE_SIZE), field)
+        gates.append(Gate(pos, yaw, size))
+    kwargs = dict(
+        name=_name(data["name"]), gates=tuple(gates),
+        bounds_min=_vec3(bounds["min"], "bounds.min"), bounds_max=_vec3(bounds["max"], "bounds.max"),
+        start_position=_vec3(start["position"], "start.position"),
+        start_yaw=_number(start["yaw"], "start.yaw"), loop=_bool(data["loop"], "loop"),
+    )
+    _check_layout(kwargs["gates"], kwargs["bounds_min"], kwargs["bounds_max"], kwargs["start_position"])
+    return kwargs
+
+
+def _parse_text(text: str, source: str) -> Track:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise TrackFileError(source, None, f"not valid TOML: {exc}") from None
+    return Track.from_dict(data, source)
+
+
+def _bundled() -> Any:
+    return resources.files(_PACKAGE) / "data"
+
+
+def list_tracks() -> list[str]:
+    """Names of the tracks bundled with hexsitl, sorted."""
+    return sorted(p.name[: -len(".toml")] for p in _bundled().iterdir() if p.name.endswith(".toml"))
+
+
+def load_track(name_or_path: str | os.PathLike) -> Track:
+    """Load a bundled track by name ("circle", ...) or a track file by path.
+
+    A plain string naming a bundled track loads the bundled one; anything else is a path.
+    Raises TrackFileError (naming the file and field) for missing or malformed files.
+    """
+    if isinstance(name_or_path, str) and name_or_path in list_tracks():
+        resource = _bundled() / f"{name_or_path}.toml"
+        return _parse_text(resource.read_text(encoding="utf-8"), str(resource))
+    path = Path(name_or_path)
+    if not path.is_file():
+        why = "not a file" if path.exists() else "no such file"
+        raise TrackFileError(path, None, f"{why} (bundled tracks: {', '.join(list_tracks())})")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise TrackFileError(path, None, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise TrackFileError(path, None, f"cannot read: {exc.strerror}") from None
+    return _parse_text(text, str(path))
