@@ -20,20 +20,28 @@ _START_COLOUR = "tab:green"
 def _new_axes(track: Track):
     from matplotlib.figure import Figure
 
-    north = track.bounds_max[0] - track.bounds_min[0]
-    east = track.bounds_max[1] - track.bounds_min[1]
-    height = float(np.clip(6.0 * north / east, 4.0, 16.0))
-    fig = Figure(figsize=(7.0, height), layout="constrained")
+    north = track.bounds_max[0] - track.bounds_min[0] + 1.0
+    east = track.bounds_max[1] - track.bounds_min[1] + 1.0
+    if north >= east:  # tall: fix the height, fit the width (+ room for legend and colour bar)
+        height = float(np.clip(6.0 * north / east, 4.0, 16.0))
+        width = float(np.clip(height * east / north + 3.0, 5.0, 10.0))
+    else:
+        width = float(np.clip(6.0 * east / north, 6.0, 16.0))
+        height = float(np.clip(width * north / east + 1.0, 3.0, 9.0))
+    fig = Figure(figsize=(width, height), layout="constrained")
     return fig.add_subplot()
 
 
 def _gate_labels(track: Track) -> dict[tuple[float, float], list[int]]:
-    """Gate numbers keyed by label position (east, north): just behind each gate, on its approach side.
+    """Gate numbers keyed by label position (east, north): behind each gate (its approach side), off-centre.
 
     Gates sharing a label position (the same gate flown twice) share one label, e.g. "1,5".
     """
     labels: dict[tuple[float, float], list[int]] = {}
-    behind = track.gate_positions[:, :2] - 0.3 * track.gate_sizes[:, None] * track.gate_normals[:, :2]
+    normal = track.gate_normals[:, :2]  # (G, 2) in (north, east)
+    tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
+    size = track.gate_sizes[:, None]
+    behind = track.gate_positions[:, :2] - 0.25 * size * normal + 0.15 * size * tangent
     for i, (north, east) in enumerate(behind):
         labels.setdefault((round(float(east), 6), round(float(north), 6)), []).append(i)
     return labels
@@ -72,7 +80,8 @@ def plot_track(track: Track, ax=None, trajectory=None, speeds=None):
     ax.quiver(east, north, 0.4 * track.gate_sizes * sin, 0.4 * track.gate_sizes * cos,
               angles="xy", scale_units="xy", scale=1, color=_GATE_COLOUR, width=0.004)
     for (e, n), indices in _gate_labels(track).items():
-        ax.annotate(",".join(map(str, indices)), (e, n), ha="center", va="center", fontsize=8)
+        ax.annotate(",".join(map(str, indices)), (e, n), ha="center", va="center", fontsize=8,
+                    bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8))
 
     x0, y0, _ = track.start_position
     ax.plot([y0], [x0], marker="*", markersize=14, color=_START_COLOUR, linestyle="none", label="start")
@@ -88,7 +97,7 @@ def plot_track(track: Track, ax=None, trajectory=None, speeds=None):
     ax.set_ylabel("north x [m]")
     ax.set_title(f"{track.name}: {track.n_gates} gates{' (loop)' if track.loop else ''}, z = "
                  f"{_z_range(track)} m (NED)")
-    ax.legend(loc="upper right", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     return ax
 
 

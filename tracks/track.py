@@ -28,9 +28,10 @@ except ModuleNotFoundError:  # Python 3.10
 
 SCHEMA_VERSION = 1
 DEFAULT_GATE_SIZE = 2.0
-_PACKAGE = "hexsitl.tracks"
 
 Vec3 = tuple[float, float, float]
+_HEADER = ("# hexsitl track. NED world frame (x north, y east, z down), metres.",
+           "# yaw in radians: 0 = facing north, pi/2 = facing east; gates are passed in order.")
 
 
 class _Invalid(Exception):
@@ -38,8 +39,7 @@ class _Invalid(Exception):
 
     def __init__(self, field: str | None, problem: str):
         super().__init__(field, problem)
-        self.field = field
-        self.problem = problem
+        self.field, self.problem = field, problem
 
 
 def _kind(value: Any) -> str:
@@ -68,20 +68,6 @@ def _vec3(value: Any, field: str) -> Vec3:
     return tuple(_number(v, f"{field}[{k}]") for k, v in enumerate(value))
 
 
-def _name(value: Any, field: str = "name") -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise _Invalid(field, f"expected a non-empty string, got {_kind(value)}")
-    if any(ord(c) < 32 or ord(c) == 127 for c in value):
-        raise _Invalid(field, "must not contain control characters (line breaks, tabs, ...)")
-    return value
-
-
-def _bool(value: Any, field: str) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise _Invalid(field, f"expected true or false, got {_kind(value)}")
-    return bool(value)
-
-
 def _table(value: Any, field: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
     """Check that `value` is a table holding all `required` keys and no keys outside `optional`."""
     if not isinstance(value, dict):
@@ -106,28 +92,33 @@ def _gate_values(position: Any, yaw: Any, size: Any, field: str) -> tuple[Vec3, 
     return pos, yaw_f, size_f
 
 
-def _outside(p: Vec3, lo: Vec3, hi: Vec3) -> str | None:
-    """Why `p` lies outside the box [lo, hi] (edges count as inside), or None."""
-    for axis, x, a, b in zip("xyz", p, lo, hi):
-        if not a <= x <= b:
-            return f"{axis} = {x} is outside the bounds [{a}, {b}]"
-    return None
-
-
-def _check_layout(gates: tuple, lo: Vec3, hi: Vec3, start: Vec3) -> None:
-    """Track-level rules: bounds ordered, >= 2 gates, every gate and the start inside the bounds."""
+def _track_values(name, gates, bounds_min, bounds_max, start_position, start_yaw, loop) -> dict[str, Any]:
+    """The checked and coerced fields of a Track; raises _Invalid naming fields as in the TOML schema."""
+    if not isinstance(name, str) or not name.strip():
+        got = "a blank one" if isinstance(name, str) else _kind(name)
+        raise _Invalid("name", f"expected a non-empty string, got {got}")
+    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+        raise _Invalid("name", "must not contain control characters (line breaks, tabs, ...)")
+    if not isinstance(loop, (bool, np.bool_)):
+        raise _Invalid("loop", f"expected true or false, got {_kind(loop)}")
+    gates = tuple(gates)
+    for i, gate in enumerate(gates):
+        if not isinstance(gate, Gate):
+            raise _Invalid(f"gates[{i}]", f"expected a Gate, got {type(gate).__name__}")
+    lo, hi = _vec3(bounds_min, "bounds.min"), _vec3(bounds_max, "bounds.max")
+    start = _vec3(start_position, "start.position")
     for axis, a, b in zip("xyz", lo, hi):
         if not a < b:
-            raise _Invalid("bounds", f"min must be below max on every axis, but on {axis} min = {a} >= max = {b}")
+            raise _Invalid("bounds", f"min must be below max on every axis; on {axis} min = {a} >= max = {b}")
     if len(gates) < 2:
         raise _Invalid("gates", f"a track needs at least 2 gates, got {len(gates)}")
-    for i, gate in enumerate(gates):
-        why = _outside(gate.position, lo, hi)
-        if why:
-            raise _Invalid(f"gates[{i}].position", why)
-    why = _outside(start, lo, hi)
-    if why:
-        raise _Invalid("start.position", why)
+    points = [(f"gates[{i}].position", g.position) for i, g in enumerate(gates)] + [("start.position", start)]
+    for field, p in points:  # edges count as inside
+        for axis, x, a, b in zip("xyz", p, lo, hi):
+            if not a <= x <= b:
+                raise _Invalid(field, f"{axis} = {x} is outside the bounds [{a}, {b}]")
+    return dict(name=name, gates=gates, bounds_min=lo, bounds_max=hi, start_position=start,
+                start_yaw=_number(start_yaw, "start.yaw"), loop=bool(loop))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,19 +174,7 @@ class Track:
 
     def __post_init__(self):
         try:
-            gates = tuple(self.gates)
-            for i, gate in enumerate(gates):
-                if not isinstance(gate, Gate):
-                    raise _Invalid(f"gates[{i}]", f"expected a Gate, got {type(gate).__name__}")
-            values = dict(
-                name=_name(self.name), gates=gates,
-                bounds_min=_vec3(self.bounds_min, "bounds.min"),
-                bounds_max=_vec3(self.bounds_max, "bounds.max"),
-                start_position=_vec3(self.start_position, "start.position"),
-                start_yaw=_number(self.start_yaw, "start.yaw"),
-                loop=_bool(self.loop, "loop"),
-            )
-            _check_layout(gates, values["bounds_min"], values["bounds_max"], values["start_position"])
+            values = _track_values(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
         except _Invalid as exc:
             raise TrackError(f"track {self.name!r}: {exc.field}: {exc.problem}") from None
         for attr, value in values.items():
@@ -240,18 +219,10 @@ class Track:
             p = np.concatenate([p, p[:1]])
         return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
-    def next_gate(self, index: int) -> int | None:
-        """Index of the gate after `index`, or None after the last gate of a track that does not loop."""
-        if index + 1 < self.n_gates:
-            return index + 1
-        return 0 if self.loop else None
-
     def lift(self, altitude: float) -> Track:
         """A copy moved `altitude` metres up (NED z decreases by `altitude`), bounds and start included."""
-        dz = float(altitude)
-
         def up(p: Vec3) -> Vec3:
-            return (p[0], p[1], p[2] - dz)
+            return (p[0], p[1], p[2] - float(altitude))
 
         return dataclasses.replace(
             self, gates=tuple(dataclasses.replace(g, position=up(g.position)) for g in self.gates),
@@ -261,14 +232,10 @@ class Track:
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """The track as plain data in the TOML schema (lists and floats; exact round trip via from_dict)."""
-        return {
-            "schema_version": SCHEMA_VERSION,
-            "name": self.name,
-            "loop": self.loop,
-            "start": {"position": list(self.start_position), "yaw": self.start_yaw},
-            "bounds": {"min": list(self.bounds_min), "max": list(self.bounds_max)},
-            "gates": [{"position": list(g.position), "yaw": g.yaw, "size": g.size} for g in self.gates],
-        }
+        return {"schema_version": SCHEMA_VERSION, "name": self.name, "loop": self.loop,
+                "start": {"position": list(self.start_position), "yaw": self.start_yaw},
+                "bounds": {"min": list(self.bounds_min), "max": list(self.bounds_max)},
+                "gates": [{"position": list(g.position), "yaw": g.yaw, "size": g.size} for g in self.gates]}
 
     @classmethod
     def from_dict(cls, data: Any, source: str | os.PathLike | None = None) -> Track:
@@ -280,21 +247,10 @@ class Track:
 
     def to_toml(self) -> str:
         """The track as a commented, human-editable TOML document (floats written exactly)."""
-        out = [
-            "# hexsitl track. NED world frame (x north, y east, z down), metres.",
-            "# yaw in radians: 0 = facing north, pi/2 = facing east; gates are passed in order.",
-            f"schema_version = {SCHEMA_VERSION}",
-            f"name = {json.dumps(self.name, ensure_ascii=False)}",
-            f"loop = {'true' if self.loop else 'false'}",
-            "",
-            "[start]",
-            f"position = {_toml_vec(self.start_position)}",
-            f"yaw = {_toml_yaw(self.start_yaw)}",
-            "",
-            "[bounds]",
-            f"min = {_toml_vec(self.bounds_min)}",
-            f"max = {_toml_vec(self.bounds_max)}",
-        ]
+        out = [*_HEADER, f"schema_version = {SCHEMA_VERSION}",
+               f"name = {json.dumps(self.name, ensure_ascii=False)}", f"loop = {'true' if self.loop else 'false'}", "",
+               "[start]", f"position = {_toml_vec(self.start_position)}", f"yaw = {_toml_yaw(self.start_yaw)}", "",
+               "[bounds]", f"min = {_toml_vec(self.bounds_min)}", f"max = {_toml_vec(self.bounds_max)}"]
         for i, gate in enumerate(self.gates):
             out += ["", f"[[gates]]  # gates[{i}]", f"position = {_toml_vec(gate.position)}",
                     f"yaw = {_toml_yaw(gate.yaw)}", f"size = {gate.size!r}"]
@@ -334,31 +290,22 @@ def _parse(data: Any) -> dict[str, Any]:
     """Validate data in the TOML schema and return Track keyword arguments; raises _Invalid."""
     if not isinstance(data, dict):
         raise _Invalid(None, f"expected a table at the top level, got {_kind(data)}")
-    if "schema_version" not in data:
-        raise _Invalid("schema_version", f"missing required key; this version of hexsitl reads schema_version = {SCHEMA_VERSION}")
-    version = data["schema_version"]
-    if isinstance(version, bool) or version != SCHEMA_VERSION:
-        raise _Invalid("schema_version", f"unsupported value {version!r}; this version of hexsitl reads {SCHEMA_VERSION}")
+    version = data.get("schema_version")
+    if type(version) is not int or version != SCHEMA_VERSION:
+        problem = "missing required key" if version is None else f"unsupported value {version!r}"
+        raise _Invalid("schema_version", f"{problem}; this hexsitl reads schema_version = {SCHEMA_VERSION}")
     _table(data, "", ("schema_version", "name", "loop", "start", "bounds", "gates"))
     start = _table(data["start"], "start", ("position", "yaw"))
     bounds = _table(data["bounds"], "bounds", ("min", "max"))
-    raw_gates = data["gates"]
-    if not isinstance(raw_gates, (list, tuple)):
-        raise _Invalid("gates", f"expected an array of tables ([[gates]] sections), got {_kind(raw_gates)}")
+    if not isinstance(data["gates"], (list, tuple)):
+        raise _Invalid("gates", f"expected an array of tables ([[gates]] sections), got {_kind(data['gates'])}")
     gates = []
-    for i, raw in enumerate(raw_gates):
-        field = f"gates[{i}]"
-        raw = _table(raw, field, ("position", "yaw"), ("size",))
-        pos, yaw, size = _gate_values(raw["position"], raw["yaw"], raw.get("size", DEFAULT_GATE_SIZE), field)
-        gates.append(Gate(pos, yaw, size))
-    kwargs = dict(
-        name=_name(data["name"]), gates=tuple(gates),
-        bounds_min=_vec3(bounds["min"], "bounds.min"), bounds_max=_vec3(bounds["max"], "bounds.max"),
-        start_position=_vec3(start["position"], "start.position"),
-        start_yaw=_number(start["yaw"], "start.yaw"), loop=_bool(data["loop"], "loop"),
-    )
-    _check_layout(kwargs["gates"], kwargs["bounds_min"], kwargs["bounds_max"], kwargs["start_position"])
-    return kwargs
+    for i, raw in enumerate(data["gates"]):
+        raw = _table(raw, f"gates[{i}]", ("position", "yaw"), ("size",))
+        values = _gate_values(raw["position"], raw["yaw"], raw.get("size", DEFAULT_GATE_SIZE), f"gates[{i}]")
+        gates.append(Gate(*values))
+    return _track_values(name=data["name"], gates=gates, bounds_min=bounds["min"], bounds_max=bounds["max"],
+                         start_position=start["position"], start_yaw=start["yaw"], loop=data["loop"])
 
 
 def _parse_text(text: str, source: str) -> Track:
@@ -370,7 +317,7 @@ def _parse_text(text: str, source: str) -> Track:
 
 
 def _bundled() -> Any:
-    return resources.files(_PACKAGE) / "data"
+    return resources.files(__package__) / "data"
 
 
 def list_tracks() -> list[str]:

@@ -1,0 +1,83 @@
+"""Episode start states (nominal and randomised) for the racing env, as pure functions over arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hexsitl.env import rng
+from hexsitl.env.config import EnvConfig
+from hexsitl.models.dynamics import Physics
+
+# draw indices of the counter-based RNG (shared with the C core)
+D_GATE, D_GATE_PICK, D_POS, D_VEL, D_ATT, D_RATES = 0, 1, 2, 5, 8, 11
+
+
+def quat_mul(a, b):
+    """Hamilton product of quaternions (..., 4) w-first."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def euler_to_quat(roll, pitch, yaw):
+    """Quaternions (N, 4) of ZYX Euler angles (rad)."""
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=-1)
+
+
+def start_states(config: EnvConfig, track, env_ids, episodes, seed: int, hover_quat, hover_omega,
+                 nx: int):
+    """Start states (M, nx) and target gates (M,) for envs `env_ids` (M,) at episode `episodes`.
+
+    Args:
+        hover_quat: (M, 4) hover attitude of each env's body (yaw 0); realistic physics.
+        hover_omega: (M, n) rotor speeds at the hover command (rad/s); realistic physics.
+    """
+    env_ids = np.asarray(env_ids, dtype=np.int64)
+    episodes = np.asarray(episodes, dtype=np.int64)
+    m = env_ids.shape[0]
+    pos = np.tile(np.asarray(track.start_position, float), (m, 1))
+    yaw = np.full(m, float(track.start_yaw))
+    target = np.zeros(m, dtype=np.int64)
+    vel = np.zeros((m, 3))
+    att = np.zeros((m, 3))
+    rates = np.zeros((m, 3))
+    if config.randomise:
+        s = config.start
+        u = lambda k: rng.uniform(seed, env_ids, episodes, k)  # noqa: E731
+        sym = lambda k, width: (2 * u(k) - 1) * width  # noqa: E731
+        at_gate = u(D_GATE) < s.random_gate
+        n_gates = track.gate_positions.shape[0]
+        n_choices = n_gates if track.loop else n_gates - 1
+        k = np.minimum((u(D_GATE_PICK) * n_choices).astype(np.int64), n_choices - 1)
+        prev = k  # start at gate k, target k + 1
+        pos = np.where(at_gate[:, None], track.gate_positions[prev], pos)
+        yaw = np.where(at_gate, track.gate_yaws[prev], yaw)
+        target = np.where(at_gate, (k + 1) % n_gates, 0)
+        pos = pos + np.stack([sym(D_POS + i, s.position[i]) for i in range(3)], 1)
+        vel = np.stack([sym(D_VEL + i, s.velocity[i]) for i in range(3)], 1)
+        att = np.stack([sym(D_ATT + i, s.attitude[i]) for i in range(3)], 1)
+        rates = np.stack([sym(D_RATES + i, s.rates[i]) for i in range(3)], 1)
+    x = np.zeros((m, nx))
+    x[:, 0:3] = pos
+    x[:, 3:6] = vel
+    if config.physics.physics is Physics.PAPER:
+        x[:, 6] = att[:, 0]
+        x[:, 7] = att[:, 1]
+        x[:, 8] = yaw + att[:, 2]
+        x[:, 9:12] = rates
+    else:
+        q_yaw = euler_to_quat(np.zeros(m), np.zeros(m), yaw + att[:, 2])
+        q_tilt = euler_to_quat(att[:, 0], att[:, 1], np.zeros(m))
+        base = hover_quat if config.hover_start else np.tile([1.0, 0, 0, 0], (m, 1))
+        q = quat_mul(quat_mul(q_yaw, q_tilt), base)
+        x[:, 6:10] = q / np.linalg.norm(q, axis=1, keepdims=True)
+        x[:, 10:13] = rates
+        x[:, 13:] = hover_omega if config.hover_start else 0.0
+    return x, target

@@ -1,0 +1,84 @@
+"""The training folder: what `train` writes and `evaluate`/`export`/`sitl` read back."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hexsitl.errors import TrainingError
+
+MODEL = "model.zip"
+NORMALISATION = "normalisation.npz"
+CONFIG = "config.toml"
+AIRFRAME = "airframe.toml"
+TRACK = "track.toml"
+EPISODES = "episodes.csv"
+SUMMARY = "summary.json"
+EPISODE_FIELDS = ("step", "return", "length", "gates", "laps", "lap_time", "crash")
+
+
+@dataclass(frozen=True)
+class Normalisation:
+    """Observation normalisation: clip((obs - mean) / sqrt(var + eps), -clip, clip)."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    clip: float = 10.0
+    eps: float = 1e-8
+
+    def apply(self, obs: np.ndarray) -> np.ndarray:
+        return np.clip((obs - self.mean) / np.sqrt(self.var + self.eps), -self.clip, self.clip)
+
+    @classmethod
+    def identity(cls, size: int) -> "Normalisation":
+        return cls(np.zeros(size), np.ones(size) - 1e-8, clip=np.inf, eps=1e-8)
+
+    def save(self, path) -> None:
+        np.savez(path, mean=self.mean, var=self.var, clip=self.clip, eps=self.eps)
+
+    @classmethod
+    def load(cls, path) -> "Normalisation":
+        with np.load(path) as f:
+            return cls(f["mean"], f["var"], float(f["clip"]), float(f["eps"]))
+
+
+def write_episodes(path, episodes: list[dict]) -> None:
+    """CSV of every finished training episode in order (the learning-dynamics input)."""
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=EPISODE_FIELDS)
+        w.writeheader()
+        for e in episodes:
+            w.writerow({k: ("" if e.get(k) is None else e.get(k)) for k in EPISODE_FIELDS})
+
+
+def read_episodes(path) -> dict[str, np.ndarray]:
+    """Columns of episodes.csv as arrays (lap_time nan where no lap)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    out = {}
+    for k in ("step", "length", "gates", "laps"):
+        out[k] = np.array([int(r[k]) for r in rows], dtype=np.int64)
+    out["return"] = np.array([float(r["return"]) for r in rows])
+    out["lap_time"] = np.array([float(r["lap_time"]) if r["lap_time"] else np.nan for r in rows])
+    out["crash"] = np.array([r["crash"] for r in rows])
+    return out
+
+
+def check_run_dir(run_dir) -> Path:
+    """A training folder with every artefact, or TrainingError naming what is missing."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise TrainingError(f"{run_dir}: no such training folder")
+    missing = [n for n in (MODEL, CONFIG, AIRFRAME, TRACK) if not (run_dir / n).is_file()]
+    if missing:
+        raise TrainingError(f"{run_dir}: not a trained policy folder (missing {', '.join(missing)})")
+    return run_dir
+
+
+def read_summary(run_dir) -> dict:
+    p = Path(run_dir) / SUMMARY
+    return json.loads(p.read_text()) if p.is_file() else {}

@@ -1,0 +1,114 @@
+"""Training configuration: one frozen dataclass, saved as TOML next to every trained policy."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+from hexsitl.errors import ConfigError, FileFormatError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """PPO on the racing env. Defaults are tuned for a 2-core CPU (docs/learning.md says why).
+
+    Attributes:
+        steps: env-step budget (None: use `minutes`). Reproducible to the step.
+        minutes: wall-clock budget (None: use `steps`); not reproducible to the step.
+        seed: seeds PPO, torch and the env's start draws.
+        physics: "realistic" (default) or "paper".
+        n_envs: parallel envs in the batched core.
+        n_steps: rollout length per env per PPO update.
+        batch_size: PPO minibatch size.
+        n_epochs: passes over each rollout.
+        learning_rate, gamma, gae_lambda, clip_range, ent_coef, vf_coef, max_grad_norm: PPO.
+        net_arch: hidden layers of the policy and value MLPs (the paper: 64-64-64 ReLU).
+        log_std_init: initial log standard deviation of the Gaussian policy.
+        normalize_obs: running observation normalisation (folded into ONNX exports).
+        start_random: start randomisation; None = physics default (off paper, on realistic).
+        threads: torch threads (set per training; evolution workers use 1).
+        tensorboard: a TensorBoard log folder, or None.
+        backend: env core, "auto" | "compiled" | "numpy".
+    """
+
+    steps: int | None = 2_000_000
+    minutes: float | None = None
+    seed: int = 0
+    physics: str = "realistic"
+    n_envs: int = 512
+    n_steps: int = 64
+    batch_size: int = 8192
+    n_epochs: int = 5
+    learning_rate: float = 3e-4
+    gamma: float = 0.999
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    net_arch: tuple[int, ...] = (64, 64, 64)
+    log_std_init: float = 0.0
+    normalize_obs: bool = True
+    start_random: bool | None = None
+    threads: int = 1
+    tensorboard: str | None = None
+    backend: str = "auto"
+
+    def __post_init__(self):
+        object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
+        if self.steps is None and self.minutes is None:
+            raise ConfigError("give a step budget (steps) or a wall-clock budget (minutes)")
+        if self.steps is not None and self.steps < 1:
+            raise ConfigError("steps must be positive")
+        if self.physics not in ("paper", "realistic"):
+            raise ConfigError(f"physics must be 'paper' or 'realistic', got {self.physics!r}")
+        if (self.n_envs * self.n_steps) % self.batch_size:
+            # SB3 warns and truncates; we refuse so runs stay reproducible and exact.
+            raise ConfigError(f"n_envs * n_steps ({self.n_envs * self.n_steps}) must be a multiple "
+                              f"of batch_size ({self.batch_size})")
+        if self.threads < 1:
+            raise ConfigError("threads must be at least 1")
+
+    def replace(self, **kw) -> "TrainConfig":
+        return replace(self, **kw)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ConfigError(f"unknown training settings: {sorted(unknown)}")
+        return cls(**d)
+
+    def save(self, path) -> Path:
+        import tomli_w
+
+        d = {k: v for k, v in self.to_dict().items() if v is not None}
+        path = Path(path)
+        path.write_text(tomli_w.dumps(d))
+        return path
+
+    @classmethod
+    def load(cls, path) -> "TrainConfig":
+        path = Path(path)
+        try:
+            d = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise FileFormatError(path, None, f"cannot read training config ({exc})") from None
+        for key in ("steps", "minutes", "start_random", "tensorboard"):
+            d.setdefault(key, None)
+        try:
+            return cls.from_dict(d)
+        except (ConfigError, TypeError) as exc:
+            raise FileFormatError(path, None, str(exc)) from None

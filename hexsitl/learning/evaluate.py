@@ -1,0 +1,99 @@
+"""Fitness evaluation: a deterministic 12 s rollout from the track's start (the paper's fitness)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hexsitl.env.config import CrashReason, EnvConfig, StartConfig
+from hexsitl.learning import artifacts as art
+from hexsitl.learning.config import TrainConfig
+from hexsitl.models.dynamics import PhysicsConfig
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """Outcome of the evaluation rollout.
+
+    gates: gates passed within the episode (0 on a crash if crash_means_zero); lap_time: mean
+    lap time (s) or None; max_reward: best training-episode return (None without a record);
+    episode_return: return of the evaluation episode; crashed and crash (reason);
+    trajectory (T, 3) NED positions and speeds (T,) m/s for plotting.
+    """
+
+    gates: int
+    lap_time: float | None
+    max_reward: float | None
+    crashed: bool
+    crash: str
+    episode_return: float
+    steps: int
+    trajectory: np.ndarray = field(repr=False)
+    speeds: np.ndarray = field(repr=False)
+
+    def to_dict(self) -> dict:
+        return {"gates": self.gates, "lap_time": self.lap_time, "max_reward": self.max_reward,
+                "crashed": self.crashed, "crash": self.crash, "episode_return": self.episode_return,
+                "steps": self.steps}
+
+
+def rollout(policy, airframe, track, env_config: EnvConfig):
+    """One deterministic episode. Returns (StepOut of the end, positions (T+1, 3), speeds)."""
+    from hexsitl.env.factory import make_core
+
+    core = make_core(airframe, track, env_config, n_envs=1, seed=0)
+    obs = core.reset(0)
+    positions, speeds = [core.states[0, 0:3].copy()], [float(np.linalg.norm(core.states[0, 3:6]))]
+    for _ in range(env_config.episode_steps):
+        commands = policy(obs)
+        out = core.step(2.0 * np.asarray(commands, dtype=float) - 1.0)
+        if out.done_idx.size:
+            return out, np.array(positions), np.array(speeds)
+        positions.append(core.states[0, 0:3].copy())
+        speeds.append(float(np.linalg.norm(core.states[0, 3:6])))
+        obs = out.obs
+    raise AssertionError("episode did not end")  # pragma: no cover - the core truncates
+
+
+def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None,
+             airframe=None, physics: str | None = None) -> EvalResult:
+    """Fitness of a trained policy: gates passed in a deterministic 12 s rollout from the start.
+
+    Args:
+        run_dir: a training folder (or an .onnx file when `policy` is None).
+        track: Track or name/path; default the track the policy was trained on.
+        crash_means_zero: the public code's rule (a crash scores 0 gates).
+        policy, airframe, physics: override what is read from run_dir.
+    """
+    from hexsitl.env.factory import resolve_inputs
+    from hexsitl.learning.policy import load_policy
+
+    run_dir = Path(run_dir)
+    max_reward = None
+    if run_dir.suffix == ".onnx":
+        from hexsitl.exporters.onnx_policy import OnnxPolicy
+
+        pol = policy or OnnxPolicy(run_dir)
+        airframe = airframe or pol.airframe
+        track = track or pol.track
+        physics = physics or pol.physics
+    else:
+        run_dir = art.check_run_dir(run_dir)
+        pol = policy or load_policy(run_dir)
+        airframe = airframe or str(run_dir / art.AIRFRAME)
+        track = track or str(run_dir / art.TRACK)
+        physics = physics or TrainConfig.load(run_dir / art.CONFIG).physics
+        if (run_dir / art.EPISODES).is_file():
+            rets = art.read_episodes(run_dir / art.EPISODES)["return"]
+            max_reward = float(rets.max()) if rets.size else None
+    airframe, track = resolve_inputs(airframe, track)
+    env_config = EnvConfig(physics=PhysicsConfig(physics), start=StartConfig(enabled=False))
+    out, positions, speeds = rollout(pol, airframe, track, env_config)
+    reason = CrashReason(int(out.ep_crash[0]))
+    crashed = reason in (CrashReason.OUT_OF_BOUNDS, CrashReason.NONFINITE)
+    gates = 0 if (crashed and crash_means_zero) else int(out.ep_gates[0])
+    lap = float(out.ep_lap_time[0])
+    return EvalResult(gates, lap if lap == lap else None, max_reward, crashed, reason.name.lower(),
+                      float(out.ep_return[0]), int(out.ep_length[0]), positions, speeds)

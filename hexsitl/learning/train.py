@@ -1,0 +1,136 @@
+"""Train a body's racing controller from scratch with SB3 PPO over the batched env."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hexsitl.env.config import EnvConfig, StartConfig
+from hexsitl.learning import artifacts as art
+from hexsitl.learning.config import TrainConfig
+from hexsitl.models.dynamics import PhysicsConfig
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training produced. episode_rewards/episode_steps: (E,) in finishing order."""
+
+    out_dir: Path
+    steps: int
+    seconds: float
+    episode_rewards: np.ndarray
+    episode_steps: np.ndarray
+    episode_gates: np.ndarray
+
+
+def env_config_for(config: TrainConfig) -> EnvConfig:
+    """The EnvConfig a training config implies."""
+    return EnvConfig(physics=PhysicsConfig(config.physics), start=StartConfig(enabled=config.start_random))
+
+
+def build_ppo(config: TrainConfig, venv):
+    """The SB3 PPO object for `config` (policy and value MLPs, ReLU, CPU)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    arch = list(config.net_arch)
+    policy_kwargs = dict(net_arch=dict(pi=arch, vf=arch), activation_fn=torch.nn.ReLU,
+                         log_std_init=config.log_std_init)
+    return PPO("MlpPolicy", venv, learning_rate=config.learning_rate, n_steps=config.n_steps,
+               batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
+               gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
+               vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm,
+               policy_kwargs=policy_kwargs, seed=config.seed, device="cpu", verbose=0,
+               tensorboard_log=config.tensorboard)
+
+
+def _callback(config: TrainConfig, venv, progress):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    deadline = None if config.minutes is None else time.time() + 60.0 * config.minutes
+    total = config.steps
+
+    class Budget(BaseCallback):
+        def _on_step(self) -> bool:
+            if progress is not None and self.n_calls % 16 == 0:
+                eps = venv.episodes[-64:]
+                gates = float(np.mean([e["gates"] for e in eps])) if eps else 0.0
+                ret = float(np.mean([e["return"] for e in eps])) if eps else float("nan")
+                progress(self.num_timesteps, total, gates, ret)
+            return deadline is None or time.time() < deadline
+
+    return Budget()
+
+
+def train(airframe, track, config: TrainConfig, out_dir, progress=None) -> TrainResult:
+    """Train PPO from scratch for `airframe` on `track`; write the training folder `out_dir`.
+
+    Args:
+        airframe: Airframe or bundled name/path. track: Track or bundled name/path.
+        config: the budget (steps or minutes), seed, threads and PPO settings.
+        out_dir: folder to (re)create with model.zip, normalisation.npz, config.toml,
+            airframe.toml, track.toml, episodes.csv, summary.json.
+        progress: optional callable(steps_done, steps_total | None, mean_gates, mean_return).
+    The step budget is rounded up to whole rollouts (n_envs * n_steps). With the same seed,
+    thread count, machine and step budget the result is identical.
+    """
+    import torch
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from hexsitl.env.factory import make_core, resolve_inputs
+    from hexsitl.env.vec_env import RaceVecEnv
+
+    airframe, track = resolve_inputs(airframe, track)
+    out_dir = Path(out_dir)
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    out_dir.mkdir(parents=True)
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        set_random_seed(config.seed)
+        core = make_core(airframe, track, env_config_for(config), n_envs=config.n_envs,
+                         seed=config.seed, backend=config.backend)
+        raw = RaceVecEnv(core)
+        venv = VecNormalize(raw, norm_obs=config.normalize_obs, norm_reward=False, clip_obs=10.0,
+                            gamma=config.gamma) if config.normalize_obs else raw
+        venv.seed(config.seed)
+        model = build_ppo(config, venv)
+        budget = config.steps if config.steps is not None else 10**12
+        t0 = time.time()
+        model.learn(total_timesteps=budget, callback=_callback(config, raw, progress))
+        seconds = time.time() - t0
+    finally:
+        torch.set_num_threads(previous_threads)
+
+    model.save(out_dir / art.MODEL)
+    if config.normalize_obs:
+        norm = art.Normalisation(venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), venv.clip_obs, venv.epsilon)
+    else:
+        norm = art.Normalisation.identity(core.obs_size)
+    norm.save(out_dir / art.NORMALISATION)
+    config.save(out_dir / art.CONFIG)
+    airframe.save(out_dir / art.AIRFRAME)
+    track.save(out_dir / art.TRACK)
+    art.write_episodes(out_dir / art.EPISODES, raw.episodes)
+    steps = int(model.num_timesteps)
+    summary = {"steps": steps, "seconds": seconds, "steps_per_second": steps / max(seconds, 1e-9),
+               "episodes": len(raw.episodes), "seed": config.seed, "physics": config.physics}
+    (out_dir / art.SUMMARY).write_text(json.dumps(summary, indent=2))
+    eps = raw.episodes
+    return TrainResult(out_dir, steps, seconds,
+                       np.array([e["return"] for e in eps]), np.array([e["step"] for e in eps], dtype=np.int64),
+                       np.array([e["gates"] for e in eps], dtype=np.int64))
+
+
+def rollout_budget(config: TrainConfig) -> int:
+    """Env steps actually taken for a step budget (whole rollouts)."""
+    per = config.n_envs * config.n_steps
+    return per * math.ceil((config.steps or 0) / per)
