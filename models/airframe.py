@@ -98,7 +98,7 @@ class Airframe:
         outside [0.09, 0.4] m. Colliding motors are allowed here (see `collisions`).
         """
         prop = get_propeller(propeller) if isinstance(propeller, str) else propeller
-        return cls(genome=np.asarray(genome, dtype=float), propeller=prop, name=name)
+        return cls(genome=genome, propeller=prop, name=name)
 
     @classmethod
     def standard(cls, n_arms: int = 6, propeller: str = DEFAULT_PROPELLER) -> "Airframe":

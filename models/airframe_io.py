@@ -57,7 +57,7 @@ def load_airframe(name_or_path, allow_collisions: bool | None = None):
 
     path = resolve_airframe_path(name_or_path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise AirframeFileError(path, None, f"not valid TOML ({exc})") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -87,7 +87,7 @@ def _parse(path, data: dict):
     if not isinstance(name, str) or not name:
         raise AirframeFileError(path, "name", "must be a non-empty string")
     propeller = data.get("propeller", DEFAULT_PROPELLER)
-    if propeller not in PROPELLERS:
+    if not isinstance(propeller, str) or propeller not in PROPELLERS:
         raise AirframeFileError(path, "propeller", f"must be one of {sorted(PROPELLERS)}, got {propeller!r}")
     if "description" in data and not isinstance(data["description"], str):
         raise AirframeFileError(path, "description", "must be a string")
@@ -114,7 +114,7 @@ def _parse_arm(path, k: int, arm: dict) -> list[float]:
             raise AirframeFileError(path, where, "missing required key")
         value = arm[key]
         if key == "spin":
-            if value not in SPINS:
+            if not isinstance(value, str) or value not in SPINS:
                 raise AirframeFileError(path, where, f"must be \"cw\" or \"ccw\", got {value!r}")
             row.append(SPINS[value])
             continue
@@ -154,9 +154,12 @@ def save_airframe(airframe, path, description: str | None = None) -> Path:
     """Write `airframe` to `path` as TOML; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(airframe_to_toml(airframe, description))
+    path.write_text(airframe_to_toml(airframe, description), encoding="utf-8")
     return path
 
 
 def _q(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A TOML basic string (quotes, backslashes and control characters escaped)."""
+    import tomli_w
+
+    return tomli_w.dumps({"v": text})[4:].rstrip("\n")

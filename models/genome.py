@@ -21,7 +21,9 @@ def wrap_angle(a):
     """Wrap angles (rad) into [-pi, pi); values already inside are returned bit-exact."""
     a = np.asarray(a, dtype=float)
     inside = (a >= -math.pi) & (a < math.pi)
-    return np.where(inside, a, (a + math.pi) % (2 * math.pi) - math.pi)
+    w = (a + math.pi) % (2 * math.pi) - math.pi
+    w = np.where(w >= math.pi, w - 2 * math.pi, w)
+    return np.where(inside, a, w)
 
 
 def normalise_genome(genome: np.ndarray) -> np.ndarray:
@@ -35,7 +37,10 @@ def normalise_genome(genome: np.ndarray) -> np.ndarray:
         AirframeError: wrong shape, non-finite values, arm count outside 3..8 or an arm
             length outside [0.09, 0.4] m.
     """
-    g = np.array(genome, dtype=float, copy=True)
+    try:
+        g = np.array(genome, dtype=float, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise AirframeError(f"genome must be a numeric (n_arms, 6) array: {exc}") from None
     if g.ndim != 2 or g.shape[1] != 6:
         raise AirframeError(f"genome must have shape (n_arms, 6), got {g.shape}")
     if not MIN_ARMS <= g.shape[0] <= MAX_ARMS:
