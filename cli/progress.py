@@ -1,0 +1,51 @@
+"""Shared CLI feedback: a rich progress bar for training with live gates and reward."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+
+import click
+
+
+@contextlib.contextmanager
+def training_progress(enabled: bool, total: int | None, label: str = "training"):
+    """Yields a callback(steps, total, mean_gates, mean_return) drawing a rich progress bar."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    columns = [TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed:,.0f} steps"),
+               TextColumn("gates {task.fields[gates]:.1f}"), TextColumn("return {task.fields[ret]:.1f}"),
+               TimeElapsedColumn(), TimeRemainingColumn()]
+    with Progress(*columns, transient=False, console=None) as bar:
+        task = bar.add_task(label, total=total, gates=0.0, ret=float("nan"))
+
+        def update(steps, _total, gates, ret):
+            bar.update(task, completed=steps, gates=gates, ret=ret)
+
+        yield update
+
+
+def emit(data: dict, as_json: bool, human) -> None:
+    """Print `data` as JSON or through the `human` renderer."""
+    if as_json:
+        click.echo(json.dumps(data, indent=2, default=_default))
+    else:
+        human(data)
+
+
+def _default(o):
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+def stderr_is_tty() -> bool:
+    return sys.stderr.isatty()
