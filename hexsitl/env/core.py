@@ -44,16 +44,18 @@ def body_hover_starts(airframes, config: EnvConfig):
     """(hover quaternion (N, 4), hover rotor speeds (N, n)) per body for realistic starts."""
     from hexsitl.models.hover import hover
 
-    quats, omegas = [], []
+    solved = {}  # one hover solve per distinct body (a batch often repeats one airframe)
     for af in airframes:
+        if id(af) in solved:
+            continue
         res = hover(af)
         if res.feasible:
-            quats.append(np.asarray(res.attitude, float))
-            omegas.append(af.propeller.omega_max * np.sqrt(np.clip(res.u, 0, 1)))
+            solved[id(af)] = (np.asarray(res.attitude, float),
+                              af.propeller.omega_max * np.sqrt(np.clip(res.u, 0, 1)))
         else:
-            quats.append(np.array([1.0, 0, 0, 0]))
-            omegas.append(np.zeros(af.n_rotors))
-    return np.array(quats), np.array(omegas)
+            solved[id(af)] = (np.array([1.0, 0, 0, 0]), np.zeros(af.n_rotors))
+    return (np.array([solved[id(af)][0] for af in airframes]),
+            np.array([solved[id(af)][1] for af in airframes]))
 
 
 class NumpyRaceCore:
@@ -112,8 +114,9 @@ class NumpyRaceCore:
 
     def observe(self, idx=None) -> np.ndarray:
         idx = np.arange(self.n_envs) if idx is None else idx
-        obs = observe(self.states[idx], self.config.physics.physics, self._gates, self._yaws,
-                      self.target[idx], self.track.loop)
+        with np.errstate(invalid="ignore", over="ignore"):  # a diverged state observes as zeros
+            obs = observe(self.states[idx], self.config.physics.physics, self._gates, self._yaws,
+                          self.target[idx], self.track.loop)
         return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
 
     # ---- step ----------------------------------------------------------------------------

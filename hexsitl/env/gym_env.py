@@ -31,19 +31,29 @@ class GateRaceEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.core.obs_size,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (self.core.n_act,), np.float32)
         self._obs = None
-        self._need_reset = True
+        self._seed = 0
+        self._ended = False  # the last step ended an episode (the core has auto-reset)
 
     def reset(self, *, seed=None, options=None):
+        """Start an episode; returns (obs (16,) float32, {}).
+
+        With a seed (or on the first call) the core restarts its episode count from that seed
+        (default 0). After an episode ended, a reset without a seed returns the start the core
+        already auto-reset into, so reset/step loops see the same starts as env 0 of a RaceVecEnv
+        with the same seed. In mid-episode, a reset without a seed restarts from the last seed.
+        """
         super().reset(seed=seed)
-        if seed is not None or self._obs is None:
-            self._obs = self.core.reset(0 if seed is None else seed)
-        # otherwise the core already auto-reset into the next episode's start
-        self._need_reset = False
+        if seed is not None:
+            self._seed = int(seed)
+        if seed is not None or self._obs is None or not self._ended:
+            self._obs = self.core.reset(self._seed)
+        self._ended = False
         return self._obs[0].astype(np.float32), {}
 
     def step(self, action):
         out = self.core.step(np.asarray(action, dtype=np.float64)[None, :])
         self._obs = out.obs
+        self._ended = bool(out.done_idx.size)
         terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
         info = {}
         obs = out.obs[0]

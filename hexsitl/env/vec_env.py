@@ -22,6 +22,7 @@ class RaceVecEnv(VecEnv):
         self.core = core
         obs_space = spaces.Box(-np.inf, np.inf, (core.obs_size,), np.float32)
         act_space = spaces.Box(-1.0, 1.0, (core.n_act,), np.float32)
+        self.render_mode = None  # no rendering; SB3 reads it in __init__ and warns when absent
         super().__init__(core.n_envs, obs_space, act_space)
         self._actions = None
         self.total_steps = 0

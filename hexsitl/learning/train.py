@@ -68,7 +68,7 @@ def _callback(config: TrainConfig, venv, progress):
     return Budget()
 
 
-def train(airframe, track, config: TrainConfig, out_dir, progress=None) -> TrainResult:
+def train(airframe, track, config: TrainConfig, out_dir, progress=None, callbacks=()) -> TrainResult:
     """Train PPO from scratch for `airframe` on `track`; write the training folder `out_dir`.
 
     Args:
@@ -77,6 +77,7 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None) -> Train
         out_dir: folder to (re)create with model.zip, normalisation.npz, config.toml,
             airframe.toml, track.toml, episodes.csv, summary.json.
         progress: optional callable(steps_done, steps_total | None, mean_gates, mean_return).
+        callbacks: extra SB3 callbacks (e.g. benchmarks evaluating checkpoints).
     The step budget is rounded up to whole rollouts (n_envs * n_steps). With the same seed,
     thread count, machine and step budget the result is identical.
     """
@@ -105,7 +106,7 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None) -> Train
         model = build_ppo(config, venv)
         budget = config.steps if config.steps is not None else 10**12
         t0 = time.time()
-        model.learn(total_timesteps=budget, callback=_callback(config, raw, progress))
+        model.learn(total_timesteps=budget, callback=[_callback(config, raw, progress), *callbacks])
         seconds = time.time() - t0
     finally:
         torch.set_num_threads(previous_threads)
