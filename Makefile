@@ -10,6 +10,8 @@ $(BIN)/hexsitl: pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
 	$(BIN)/python -m pip install -q -e '.[dev]'
+	# MAVProxy (a real ground station for the SITL integration test) without its GUI stack (vtk, opencv)
+	$(BIN)/python -m pip install -q --no-deps 'MAVProxy>=1.8.70' && $(BIN)/python -m pip install -q pyserial pynmeagps defusedxml
 	touch $(BIN)/hexsitl
 
 install: $(BIN)/hexsitl

@@ -1,0 +1,59 @@
+"""`hexsitl sitl`: fly an ONNX policy on the simulated body as a MAVLink vehicle for ground stations."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import click
+
+from hexsitl.errors import ConfigError
+
+
+def _speed(value: str | None) -> float | None:
+    if value is None:
+        return None
+    if value.strip().lower() == "max":
+        return 0.0
+    try:
+        speed = float(value)
+    except ValueError:
+        raise ConfigError(f"--speed must be a positive factor or 'max', got {value!r}") from None
+    if not 0 < speed <= 1000:
+        raise ConfigError(f"--speed must be in (0, 1000] or 'max', got {value!r}")
+    return speed
+
+
+@click.command()
+@click.option("--model", default=None, help="Airframe name or TOML file (optional when the policy's metadata carries it).")
+@click.option("--policy", required=True, type=click.Path(dir_okay=False, path_type=Path), help="ONNX policy file.")
+@click.option("--track", default=None, help="Track name or file: the mission until one is uploaded (default: the policy's track).")
+@click.option("--gcs", default="udpout:127.0.0.1:14550", show_default=True, help="Ground-station link (udpout:/udpin:HOST:PORT, 'none' to disable).")
+@click.option("--api", default="udpout:127.0.0.1:14540", show_default=True, help="Offboard-API link, e.g. MAVSDK ('none' to disable).")
+@click.option("--home", default="52.334,4.865,0", show_default=True, help="Home LAT,LON,ALT (deg, deg, m AMSL).")
+@click.option("--speed", default=None, help="Real-time factor, or 'max' (as fast as possible, for tests). Default: 1 (or the persisted SIM_SPEED).")
+@click.option("--signing-key", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MAVLink 2 signing key file: unsigned commands and writes are then ignored.")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Flight log (JSON lines); parameters persist next to it.")
+@click.option("--duration", type=float, default=None, help="Stop after this many simulated seconds.")
+def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, duration):
+    """Run the SITL vehicle until interrupted (Ctrl-C)."""
+    from hexsitl.sitl.builder import build_server
+    from hexsitl.sitl.geo import Home
+    from hexsitl.sitl.status import StatusLine, summary_text
+
+    links = {k: (None if v is None or v.lower() == "none" else v) for k, v in (("gcs", gcs), ("api", api))}
+    server = build_server(policy, model=model, track=track, gcs=links["gcs"], api=links["api"],
+                          home=Home.parse(home), speed=_speed(speed), signing_key=signing_key,
+                          log=log_path, status=StatusLine())
+    previous = signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    v = server.vehicle
+    click.echo(f"hexsitl sitl: {v.sim.airframes[0].name} ({v.n} rotors, {v.physics.value} physics, "
+               f"{1 / v.dt:g} Hz), links {', '.join(str(link.endpoint) for link in server.links)}", err=True)
+    try:
+        server.run(duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        server.close()
+        click.echo("\n" + summary_text(server), err=True)

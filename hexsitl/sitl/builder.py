@@ -1,0 +1,106 @@
+"""Assembles a SITL `Server` from the command line's choices (policy, body, track, links, home, ...)."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from hexsitl.errors import SitlError
+from hexsitl.sitl.geo import Home
+from hexsitl.sitl.server import Server, ServerConfig
+
+DEFAULT_GCS = "udpout:127.0.0.1:14550"
+DEFAULT_API = "udpout:127.0.0.1:14540"
+
+
+def params_path_for(log) -> Path | None:
+    """The persisted parameter file next to a flight log: FLIGHT.params.toml for FLIGHT.jsonl."""
+    return None if log is None else Path(log).with_suffix(".params.toml")
+
+
+def resolve_airframe(model, info):
+    """The body to fly: MODEL (name or file) and/or the policy metadata's; they must agree."""
+    from hexsitl.models.airframe import Airframe
+
+    meta = info.airframe
+    if model is None:
+        if meta is None:
+            raise SitlError(f"{info.path}: the policy's metadata carries no airframe; pass --model")
+        return meta
+    body = Airframe.load(model, allow_collisions=True)
+    if meta is not None and not body.same_body(meta):
+        raise SitlError(f"--model {model} is not the body the policy {info.path.name} was trained for "
+                        f"('{meta.name}' in its metadata)")
+    if body.n_rotors != info.n_outputs:
+        raise SitlError(f"--model {model} has {body.n_rotors} rotors, the policy commands {info.n_outputs}")
+    return body
+
+
+def resolve_mission(track, info, home: Home):
+    """The mission before any upload: --track, else the policy's training track, else none."""
+    from hexsitl.sitl.mission import MIN_GATE_ALTITUDE, Mission
+    from hexsitl.tracks import load_track
+
+    t = load_track(track) if track is not None else info.track
+    if t is None:
+        return None
+    low = float(t.gate_positions[:, 2].max())
+    if -low < MIN_GATE_ALTITUDE:
+        raise SitlError(f"track {t.name!r}: every gate must be at least {MIN_GATE_ALTITUDE} m above home "
+                        f"(z <= -{MIN_GATE_ALTITUDE} NED); lift it, e.g. Track.lift(1.5)")
+    return Mission.from_track(t, home)
+
+
+def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, api: str | None = DEFAULT_API,
+                 home: Home | None = None, speed: float | None = None, signing_key=None, log=None,
+                 status=None, config: ServerConfig | None = None) -> Server:
+    """Load everything, check it early, and return a ready Server (sockets open, not running).
+
+    Args:
+        policy: ONNX policy file. model: airframe name or file (optional with metadata).
+        track: track name or file for the mission before any upload.
+        gcs, api: link endpoints (udpout:HOST:PORT / udpin:HOST:PORT) or None.
+        home: Home (default 52.334 N, 4.865 E, 0 m). speed: real-time factor, 0 = max, None = the
+            persisted SIM_SPEED. signing_key: key file. log: flight log file (JSON lines); the
+            parameters persist next to it.
+    """
+    from hexsitl.models.control import PositionController
+    from hexsitl.simulator import Simulator
+    from hexsitl.sitl.flightlog import FlightLog
+    from hexsitl.sitl.link import Endpoint, Link, load_signing_key
+    from hexsitl.sitl.mission_protocol import MissionProtocol
+    from hexsitl.sitl.params import ParamProtocol, ParamStore
+    from hexsitl.sitl.pilot import OnnxPilot
+    from hexsitl.sitl.telemetry import Telemetry
+    from hexsitl.sitl.vehicle import Vehicle
+
+    home = home if home is not None else Home()
+    pilot = OnnxPilot(policy)
+    airframe = resolve_airframe(model, pilot.info)
+    mission = resolve_mission(track, pilot.info, home)
+    endpoints = [Endpoint.parse(e) for e in (gcs, api) if e]
+    if not endpoints:
+        raise SitlError("at least one link (--gcs or --api) is needed")
+    key = load_signing_key(signing_key) if signing_key is not None else None
+    params = ParamStore(params_path_for(log), overrides=None if speed is None else {"SIM_SPEED": float(speed)})
+    physics = pilot.info.config
+    controller = PositionController(airframe, physics)
+    vehicle = Vehicle(Simulator(airframe, physics), controller, params, pilot=pilot, mission=mission)
+    uid = int.from_bytes(hashlib.sha256(airframe.genome.tobytes()).digest()[:8], "little")
+    from hexsitl import __version__
+
+    version = tuple(int(x) for x in (__version__.split(".") + ["0", "0"])[:3] if x.isdigit())
+    telemetry = Telemetry(vehicle, home, uid=uid, version=(version + (0, 0, 0))[:3])
+    settings = lambda: (params["MIS_LOOP"] >= 0.5, params["SIM_WORLD_RAD"])  # noqa: E731
+    missions = MissionProtocol(home, lambda: vehicle.mission, settings)
+    links = []
+    try:
+        for i, ep in enumerate(endpoints):
+            links.append(Link(ep, link_id=i, signing_key=key))
+    except Exception:
+        for link in links:
+            link.close()
+        raise
+    flight_log = FlightLog(log) if log is not None else None
+    return Server(vehicle, links, telemetry, params, ParamProtocol(params), missions, home,
+                  config=config, flight_log=flight_log, status=status)

@@ -1,0 +1,17 @@
+"""The MAVLink 2 dialect hexsitl speaks (pymavlink's generated `common`), loaded lazily."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+#: identity of the simulated vehicle (REFERENCE.md, "MAVLink vehicle conventions")
+SYSTEM_ID = 1
+COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
+
+
+@lru_cache(maxsize=None)
+def dialect():
+    """The pymavlink MAVLink 2 `common` dialect module (raises MissingExtraError without pymavlink)."""
+    from hexsitl.errors import require
+
+    return require("pymavlink.dialects.v20.common", "sitl")

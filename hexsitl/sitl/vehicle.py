@@ -1,0 +1,351 @@
+"""The SITL vehicle: a flight-mode state machine over the simulator, one control step at a time.
+
+Takeoff, Hold, Land and RTL fly with the model-based `PositionController` (hover allocation plus
+LQR on the CasADi model) following a setpoint ramped at the speed parameters; Mission flies the
+gates with the ONNX pilot. The vehicle rests on the ground (z = 0) while disarmed or landed. A
+non-finite state or one outside the world terminates the flight (MAV_STATE_FLIGHT_TERMINATION):
+the body is put back on the ground at home, disarmed, and arming is refused until a reboot.
+It knows nothing of MAVLink: it reports `events` (StatusText, GateReached) to the server.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hexsitl.models.dynamics import Physics
+from hexsitl.observation import kinematics
+from hexsitl.sitl.battery import Battery
+from hexsitl.sitl.events import GateReached, StatusText
+from hexsitl.sitl.gates import GateTracker
+from hexsitl.sitl.ground import euler_to_quat, inside, ramp, rest_on_ground
+from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Severity
+
+MIN_HOLD_ALTITUDE = 0.5  # m: a hold entered in the air stays at least this high
+TOUCHDOWN_TIME = 0.5  # s on the ground in Land before the vehicle counts as landed
+ARRIVED = 0.15  # m: a ramp goal counts as reached within this
+MAX_SPEED = 100.0  # m/s: faster means the simulation diverged
+
+
+class Vehicle:
+    """One simulated vehicle.
+
+    Args:
+        simulator: a `hexsitl.simulator.Simulator` of this one airframe (batch 1).
+        controller: a `PositionController` for the same airframe and physics config.
+        params: the ParamStore (speeds, takeoff altitude, world size, ...).
+        pilot: an OnnxPilot (None: Mission is refused).
+        mission: the initial Mission (e.g. from --track), or None.
+    """
+
+    def __init__(self, simulator, controller, params, pilot=None, mission=None, battery: Battery | None = None):
+        self.sim, self.ctrl, self.params, self.pilot = simulator, controller, params, pilot
+        self.config = simulator.config
+        self.physics: Physics = self.config.physics
+        self.dt = float(self.config.dt)
+        self.n = int(simulator.nu)
+        self.idle = 0.25 * np.asarray(controller.hover_result.u, dtype=float)
+        self.mission = mission
+        self.battery = battery if battery is not None else Battery()
+        self.events: list = []
+        self.terminated: str | None = None
+        self.time = 0.0  # s of simulated time since start (never reset: telemetry timestamps)
+        self.reset()
+
+    # ---- state ----------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Boot state: at rest on the ground at home, disarmed, Hold."""
+        self.state = np.array(self.sim.initial_state()[0], dtype=float)
+        self.armed, self.mode, self.phase, self.terminated = False, FlightMode.HOLD, "idle", None
+        self.landed = self.on_ground = True
+        self.ground_time = self.landed_time = self.yaw_sp = 0.0
+        self.commands = np.zeros(self.n)
+        self.setpoint, self.goal = np.zeros(3), np.zeros(3)
+        self.battery.reset()
+        self.tracker = GateTracker(self.mission.track) if self.mission is not None else None
+        self.mission_state = "not started"
+
+    @property
+    def kin(self):
+        """(position, velocity, euler, rates), each (3,): NED m, NED m/s, ZYX rad, body rad/s."""
+        p, v, e, r = kinematics(self.state[None], self.physics)
+        return p[0], v[0], e[0], r[0]
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """(4,) body-to-world attitude (w, x, y, z)."""
+        if self.physics is Physics.REALISTIC:
+            return self.state[6:10].copy()
+        return euler_to_quat(self.state[6:9])
+
+    @property
+    def landed_state(self) -> LandedState:
+        if self.landed:
+            return LandedState.ON_GROUND
+        if self.mode is FlightMode.TAKEOFF or self.phase == "takeoff":
+            return LandedState.TAKEOFF
+        if self.phase == "land":
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    @property
+    def target_seq(self) -> int:
+        """Mission item seq of the target gate (0 without a mission)."""
+        if self.mission is None or self.tracker is None:
+            return 0
+        g = min(self.tracker.target, self.mission.n_gates - 1)
+        return self.mission.gate_seq[g]
+
+    def _say(self, severity: Severity, text: str) -> None:
+        self.events.append(StatusText(severity, text))
+
+    def _relative_yaw(self) -> float:
+        return float(self.ctrl.body_yaw(self.state[None])[0])
+
+    # ---- commands (each returns a CommandResult) ------------------------------------------------
+    def arm(self) -> CommandResult:
+        if self.terminated:
+            self._say(Severity.CRITICAL, "arming refused: flight terminated, reboot the vehicle")
+            return CommandResult.DENIED
+        if self.armed:
+            return CommandResult.ACCEPTED
+        if not self.landed:
+            return CommandResult.DENIED
+        self.armed = True
+        self._say(Severity.INFO, "armed")
+        if self.mode is FlightMode.TAKEOFF:
+            self.takeoff(None)
+        elif self.mode is FlightMode.MISSION:
+            self.start_mission()
+        return CommandResult.ACCEPTED
+
+    def disarm(self, force: bool = False) -> CommandResult:
+        if not self.armed:
+            return CommandResult.ACCEPTED
+        if not (self.landed or force):
+            self._say(Severity.WARNING, "disarming refused: in the air (force with 21196)")
+            return CommandResult.DENIED
+        self.armed = False
+        self.mode, self.phase = FlightMode.HOLD, "idle"
+        self._say(Severity.INFO, "disarmed")
+        return CommandResult.ACCEPTED
+
+    def takeoff(self, altitude: float | None) -> CommandResult:
+        """Climb to `altitude` m above home (None or NaN: TKO_ALT) above the present position."""
+        if altitude is None or not math.isfinite(altitude):
+            altitude = self.params["TKO_ALT"]
+        if not 0.3 <= altitude <= self.params["SIM_WORLD_ALT"]:
+            return CommandResult.DENIED
+        if not self.armed or self.terminated:
+            self.mode = FlightMode.TAKEOFF
+            return CommandResult.DENIED if self.terminated else CommandResult.ACCEPTED
+        pos = self.kin[0]
+        self.mode, self.phase = FlightMode.TAKEOFF, "takeoff"
+        self._start_ramp(np.array([pos[0], pos[1], -altitude]))
+        self.landed = False
+        return CommandResult.ACCEPTED
+
+    def hold(self, goal=None) -> CommandResult:
+        """Hold where the vehicle is (or fly to `goal` (3,) NED and hold there)."""
+        self.mode = FlightMode.HOLD
+        if self.landed:
+            self.phase = "idle"
+            return CommandResult.ACCEPTED if goal is None else CommandResult.DENIED
+        self.phase = "hold"
+        pos = self.kin[0] if goal is None else np.asarray(goal, dtype=float)
+        target = np.array([pos[0], pos[1], min(pos[2], -MIN_HOLD_ALTITUDE)])
+        if goal is None:
+            self.setpoint, self.goal, self.yaw_sp = target.copy(), target, self._relative_yaw()
+        else:
+            self._start_ramp(target)
+        return CommandResult.ACCEPTED
+
+    def land(self) -> CommandResult:
+        """Descend at MPC_LAND_SPEED where the vehicle is (the setpoint goes 1 m below the ground)."""
+        return self._auto(FlightMode.LAND, "land", lambda p: np.array([p[0], p[1], 1.0]))
+
+    def rtl(self) -> CommandResult:
+        """Climb to at least RTL_RETURN_ALT, fly home at MPC_XY_CRUISE, land."""
+        return self._auto(FlightMode.RTL, "rtl climb",
+                          lambda p: np.array([p[0], p[1], min(p[2], -self.params["RTL_RETURN_ALT"])]))
+
+    def _auto(self, mode: FlightMode, phase: str, goal) -> CommandResult:
+        self.mode = mode
+        if self.landed:
+            self.phase = "idle"
+        else:
+            self.phase = phase
+            self._start_ramp(goal(self.kin[0]))
+        return CommandResult.ACCEPTED
+
+    def start_mission(self, first_seq: int | None = None) -> CommandResult:
+        if self.mission is None or self.pilot is None:
+            self._say(Severity.WARNING, "mission refused: no mission uploaded" if self.pilot else "mission refused: no policy")
+            return CommandResult.DENIED
+        if self.terminated:
+            return CommandResult.DENIED
+        if first_seq is not None and not self.set_current(first_seq):
+            return CommandResult.DENIED
+        if self.tracker.done:
+            self.tracker.reset(0)
+        self.mode = FlightMode.MISSION
+        self.mission_state = "active"
+        if not self.armed:
+            self.phase = "idle"
+        elif self.landed:
+            self.phase = "takeoff"
+            pos = self.kin[0]
+            self._start_ramp(np.array([pos[0], pos[1], -self.params["TKO_ALT"]]))
+            self.landed = False
+        else:
+            self._enter_mission_flight()
+        return CommandResult.ACCEPTED
+
+    def set_current(self, seq: int) -> bool:
+        """Make the gate of mission item `seq` (or the next gate after it) the target."""
+        if self.mission is None:
+            return False
+        gate = self.mission.gate_for_seq(int(seq))
+        if gate is None:
+            return False
+        self.tracker.reset(gate)
+        return True
+
+    def set_mission(self, mission) -> None:
+        """Replace the mission (None: clear it); a mission in flight restarts at its first gate."""
+        self.mission = mission
+        self.tracker = GateTracker(mission.track) if mission is not None else None
+        self.mission_state = "not started"
+        if self.mode is FlightMode.MISSION:
+            if mission is None:
+                self.hold()
+            elif self.phase in ("policy", "approach"):
+                self._enter_mission_flight()
+
+    def reboot(self) -> CommandResult:
+        if self.armed:
+            return CommandResult.DENIED
+        self.reset()
+        self._say(Severity.INFO, "rebooted")
+        return CommandResult.ACCEPTED
+
+    def set_state(self, state) -> None:
+        """Teleport the body to `state` (nx,) (tools and tests; the next step checks it)."""
+        self.state = np.array(state, dtype=float).reshape(self.state.shape)
+        self.landed = self.landed and self.state[2] >= 0.0
+
+    # ---- stepping -------------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance one control step dt."""
+        u = self._command()
+        self.commands = u
+        nxt = self.sim.step(self.state[None], u[None])[0]
+        self.time += self.dt
+        if self._check_world(nxt):
+            return
+        self.state = np.array(nxt, dtype=float)
+        self.on_ground = rest_on_ground(self.state, self.physics)
+        self.ground_time = self.ground_time + self.dt if self.on_ground else 0.0
+        self.battery.update(u, self.dt, self.armed)
+        self._transitions()
+
+    def _check_world(self, nxt) -> bool:
+        bad = (not np.all(np.isfinite(nxt))) or bool(np.any(getattr(self.sim, "invalid", False)))
+        if bad:
+            return self.terminate("simulation diverged (non-finite state)")
+        p, v = nxt[0:3], nxt[3:6]
+        if float(np.linalg.norm(v)) > MAX_SPEED:
+            return self.terminate(f"simulation diverged (speed {np.linalg.norm(v):.0f} m/s)")
+        if math.hypot(p[0], p[1]) > self.params["SIM_WORLD_RAD"] or -p[2] > self.params["SIM_WORLD_ALT"]:
+            return self.terminate("left the world bounds")
+        return False
+
+    def terminate(self, reason: str) -> bool:
+        """Flight termination: back on the ground at home, disarmed, arming refused until reboot."""
+        self.reset()
+        self.terminated = reason
+        self._say(Severity.EMERGENCY, f"flight terminated: {reason}")
+        return True
+
+    def _start_ramp(self, goal) -> None:
+        self.setpoint = self.kin[0].copy()
+        self.goal = np.asarray(goal, dtype=float)
+        self.yaw_sp = self._relative_yaw()
+
+    def _follow(self) -> np.ndarray:
+        p = self.params
+        self.setpoint = ramp(self.setpoint, self.goal, self.dt, p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"],
+                             p["MPC_LAND_SPEED"])
+        return self.ctrl.command(self.state, self.setpoint, self.yaw_sp)
+
+    def _enter_mission_flight(self) -> None:
+        track = self.mission.track
+        pos = self.kin[0]
+        if inside(pos, track.bounds_min, track.bounds_max, margin=0.3):
+            self.phase = "policy"
+        else:
+            self.phase = "approach"
+            lo, hi = np.asarray(track.bounds_min) + 0.5, np.asarray(track.bounds_max) - 0.5
+            self._start_ramp(np.clip(pos, lo, hi))
+        self.tracker.update(pos)
+
+    def _command(self) -> np.ndarray:
+        if not self.armed:
+            return np.zeros(self.n)
+        if self.landed or self.phase == "idle":
+            return self.idle.copy()
+        if self.phase == "policy":
+            u = self.pilot.act(self.state, self.mission.track, self.tracker.target)
+            if np.all(np.isfinite(u)):
+                return u
+            self._say(Severity.ERROR, "policy output not finite: holding")
+            self.hold()
+        return self._follow()
+
+    def _arrived(self) -> bool:
+        return bool(np.linalg.norm(self.setpoint - self.goal) < 1e-9
+                    and np.linalg.norm(self.state[0:3] - self.goal) < ARRIVED
+                    and np.linalg.norm(self.state[3:6]) < 0.3)
+
+    def _transitions(self) -> None:
+        phase, pos = self.phase, self.state[0:3]
+        if phase == "takeoff" and self._arrived():
+            if self.mode is FlightMode.MISSION:
+                self._enter_mission_flight()
+            else:
+                self.mode, self.phase = FlightMode.HOLD, "hold"
+        elif phase == "approach" and self._arrived():
+            self.phase = "policy"
+            self.tracker.update(pos)
+        elif phase == "policy":
+            self._mission_step(pos)
+        elif phase == "rtl climb" and self._arrived():
+            self.phase = "rtl return"
+            self._start_ramp(np.array([0.0, 0.0, self.goal[2]]))
+        elif phase == "rtl return" and self._arrived():
+            self.phase = "land"
+            self._start_ramp(np.array([pos[0], pos[1], 1.0]))
+        elif phase == "land" and self.ground_time >= TOUCHDOWN_TIME:
+            self.phase, self.landed, self.landed_time = "idle", True, 0.0
+            self._say(Severity.INFO, "landed")
+        if not self.armed and not self.landed and self.ground_time >= TOUCHDOWN_TIME:
+            self.landed, self.phase = True, "idle"
+        if self.landed and self.armed:
+            self.landed_time += self.dt
+            delay = self.params["COM_DISARM_LAND"]
+            if self.mode in (FlightMode.LAND, FlightMode.RTL) and delay >= 0 and self.landed_time >= delay:
+                self.disarm()
+
+    def _mission_step(self, pos) -> None:
+        track = self.mission.track
+        gate = self.tracker.update(pos)
+        if gate is not None:
+            self.events.append(GateReached(self.mission.gate_seq[gate], gate))
+        if self.tracker.done:
+            self.mission_state = "complete"
+            self._say(Severity.INFO, "mission complete")
+            {"land": self.land, "rtl": self.rtl}.get(self.mission.end_action, self.hold)()
+        elif not inside(pos, track.bounds_min, track.bounds_max):
+            self._say(Severity.WARNING, "left the mission area: holding")
+            self.hold()

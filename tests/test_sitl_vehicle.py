@@ -1,0 +1,177 @@
+"""The SITL vehicle in-process: real simulator, real PositionController, the fixture ONNX policy."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("pymavlink")
+
+from hexsitl.models.airframe import Airframe  # noqa: E402
+from hexsitl.models.control import PositionController  # noqa: E402
+from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
+from hexsitl.simulator import Simulator  # noqa: E402
+from hexsitl.sitl.geo import Home  # noqa: E402
+from hexsitl.sitl.mission import Mission  # noqa: E402
+from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Severity  # noqa: E402
+from hexsitl.sitl.params import ParamStore  # noqa: E402
+from hexsitl.sitl.pilot import OnnxPilot, read_policy_info  # noqa: E402
+from hexsitl.sitl.vehicle import GateReached, StatusText, Vehicle  # noqa: E402
+from hexsitl.tracks import load_track  # noqa: E402
+
+POLICY = Path(__file__).parent / "fixtures" / "sitl_policy.onnx"
+
+
+def make_vehicle(airframe="hexacopter", physics="realistic", pilot=True, mission=True):
+    body = Airframe.load(airframe, allow_collisions=True)
+    config = PhysicsConfig(physics=physics)
+    p = OnnxPilot(POLICY) if pilot else None
+    m = Mission.from_track(load_track("circle"), Home()) if mission else None
+    return Vehicle(Simulator(body, config), PositionController(body, config), ParamStore(), pilot=p, mission=m)
+
+
+def run(v, seconds, until=None):
+    for _ in range(int(round(seconds / v.dt))):
+        v.step()
+        if until is not None and until(v):
+            return True
+    return until is None
+
+
+def take_off(v, alt=2.0):
+    assert v.arm() is CommandResult.ACCEPTED
+    assert v.takeoff(alt) is CommandResult.ACCEPTED
+    assert run(v, 15, lambda v: v.mode is FlightMode.HOLD)
+
+
+def test_policy_metadata():
+    info = read_policy_info(POLICY)
+    assert info.config.physics.value == "realistic" and info.config.dt == pytest.approx(0.01)
+    assert info.control_rate_hz == 100 and info.n_outputs == 6
+    assert info.airframe.same_body(Airframe.load("hexacopter"))
+    assert info.track.name == "circle"
+
+
+def test_rests_on_ground_when_disarmed():
+    v = make_vehicle(pilot=False)
+    run(v, 2.0)
+    assert v.state[2] == 0.0 and np.all(v.state[3:6] == 0.0)
+    assert v.landed_state is LandedState.ON_GROUND
+    assert v.takeoff(2.0) is CommandResult.ACCEPTED and not v.armed  # remembered, flies when armed
+    assert v.arm() is CommandResult.ACCEPTED
+    assert run(v, 15, lambda v: v.mode is FlightMode.HOLD)
+
+
+@pytest.mark.parametrize("physics", ["realistic", "paper"])
+def test_takeoff_hold_land_disarm(physics):
+    v = make_vehicle(physics=physics, pilot=False, mission=False)
+    take_off(v, 2.0)
+    run(v, 2.0)
+    assert -v.state[2] == pytest.approx(2.0, abs=0.05)
+    assert np.hypot(*v.state[0:2]) < 0.05
+    assert v.landed_state is LandedState.IN_AIR
+    assert v.disarm() is CommandResult.DENIED  # not in the air without force
+    assert v.land() is CommandResult.ACCEPTED
+    assert run(v, 20, lambda v: not v.armed)
+    assert v.state[2] == 0.0 and v.mode is FlightMode.HOLD and v.landed
+    texts = [e.text for e in v.events if isinstance(e, StatusText)]
+    assert "landed" in texts and texts[-1] == "disarmed"
+
+
+def test_tilted_body_takes_off_and_holds():
+    """The model-based modes work for an unconventional body (hover attitude not level)."""
+    v = make_vehicle("tilted", pilot=False, mission=False)
+    take_off(v, 2.0)
+    run(v, 2.0)
+    assert -v.state[2] == pytest.approx(2.0, abs=0.1)
+    assert np.linalg.norm(v.state[3:6]) < 0.1
+
+
+def test_mission_gates_then_hold_stabilises():
+    v = make_vehicle()
+    take_off(v, 2.0)
+    v.events.clear()
+    assert v.start_mission() is CommandResult.ACCEPTED
+    assert run(v, 20, lambda v: sum(isinstance(e, GateReached) for e in v.events) >= 4)
+    seqs = [e.seq for e in v.events if isinstance(e, GateReached)]
+    assert seqs[:4] == [0, 1, 2, 3]
+    where = v.state[0:3].copy()
+    assert v.hold() is CommandResult.ACCEPTED
+    run(v, 5.0)
+    assert np.linalg.norm(v.state[3:6]) < 0.1
+    assert np.linalg.norm(v.state[0:3] - where) < 2.0
+
+
+def test_rtl_returns_home_and_lands():
+    v = make_vehicle(pilot=False, mission=False)
+    take_off(v, 2.0)
+    v.hold(goal=np.array([4.0, -3.0, -2.0]))
+    run(v, 8.0)
+    assert np.linalg.norm(v.state[0:2] - [4.0, -3.0]) < 0.2
+    assert v.rtl() is CommandResult.ACCEPTED
+    assert run(v, 40, lambda v: v.landed)
+    assert np.hypot(*v.state[0:2]) < 0.3 and v.state[2] == 0.0
+
+
+def test_mission_refused_without_mission_and_after_clear():
+    v = make_vehicle(mission=False)
+    assert v.start_mission() is CommandResult.DENIED
+    v.set_mission(Mission.from_track(load_track("circle"), Home()))
+    assert v.start_mission() is CommandResult.ACCEPTED  # accepted on the ground: flies once armed
+    v.set_mission(None)
+    assert v.mode is FlightMode.HOLD
+
+
+@pytest.mark.parametrize("bad", ["nan", "world"])
+def test_divergence_terminates_and_reboot_recovers(bad):
+    v = make_vehicle(pilot=False, mission=False)
+    take_off(v, 2.0)
+    state = v.state.copy()
+    if bad == "nan":
+        state[10] = math.nan
+    else:
+        state[0] = v.params["SIM_WORLD_RAD"] + 1.0
+    v.set_state(state)
+    v.step()
+    assert v.terminated and not v.armed and v.state[2] == 0.0
+    assert any(isinstance(e, StatusText) and e.severity is Severity.EMERGENCY for e in v.events)
+    assert v.arm() is CommandResult.DENIED
+    assert v.reboot() is CommandResult.ACCEPTED and v.terminated is None
+    assert v.arm() is CommandResult.ACCEPTED
+
+
+def test_failsafe_reported_over_mavlink(tmp_path):
+    """A diverged simulation inside a running server: FLIGHT_TERMINATION heartbeat and STATUSTEXT."""
+    sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
+    from sitl_gcs import Gcs, free_port
+
+    from hexsitl.sitl.builder import build_server
+
+    port = free_port()
+    gcs = Gcs(port)
+    server = build_server(POLICY, gcs=f"udpout:127.0.0.1:{port}", api=None, speed=0.0, log=tmp_path / "f.jsonl")
+    try:
+        server.run(0.5)
+        state = server.vehicle.state.copy()
+        state[3] = math.inf
+        server.vehicle.set_state(state)
+        server.run(1.5)
+        seen = {}
+        end = time.monotonic() + 3.0
+        while len(seen) < 2 and time.monotonic() < end:
+            msg = gcs.recv(["HEARTBEAT", "STATUSTEXT"], 0.5)
+            if msg is not None and msg.get_type() == "HEARTBEAT" and msg.system_status == 8:
+                seen["heartbeat"] = msg  # MAV_STATE_FLIGHT_TERMINATION
+            elif msg is not None and msg.get_type() == "STATUSTEXT" and "terminated" in msg.text:
+                seen["text"] = msg
+        assert set(seen) == {"heartbeat", "text"} and seen["text"].severity == 0  # MAV_SEVERITY_EMERGENCY
+    finally:
+        server.close()
+        gcs.close()
+    assert "flight terminated" in (tmp_path / "f.jsonl").read_text()
