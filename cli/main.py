@@ -55,7 +55,7 @@ def cli():
 def main(argv=None):
     """Entry point: runs the CLI, rendering hexsitl errors as one line with exit status 2."""
     try:
-        cli.main(args=argv, standalone_mode=False)
+        code = cli.main(args=argv, standalone_mode=False)
     except HexsitlError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
@@ -67,7 +67,7 @@ def main(argv=None):
         sys.exit(exc.exit_code)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
-    sys.exit(0)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,309 @@
+"""Configuration of an evolution run: the frozen EvolutionConfig, presets quick/paper, TOML I/O.
+
+Two records:
+
+* `EvolutionConfig` fixes the *result* of a run (algorithm, budget, seeds, plugins). It is
+  saved with the run and cannot change on resume.
+* `ExecutionConfig` says *how* it runs (backend, workers, Ray address). It never changes the
+  result and may differ between the sessions of one run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from hexsitl.errors import ConfigError, FileFormatError
+from hexsitl.models.dynamics import Physics
+from hexsitl.models.genome import MAX_ARMS, MIN_ARMS
+from hexsitl.models.propellers import PROPELLERS
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+#: the production evaluator: real PPO training then the 12 s evaluation rollout
+DEFAULT_EVALUATOR = "hexsitl.evolution.evaluator:train_and_evaluate"
+#: the production hover-feasibility test
+DEFAULT_HOVER_TEST = "hexsitl.models.hover:hover"
+HOVER_MODES = ("free", "level", "reference")
+
+
+class Preset(str, Enum):
+    """Named starting points for EvolutionConfig; every field stays overridable."""
+
+    QUICK = "quick"
+    PAPER = "paper"
+    default = "quick"
+
+
+class Backend(str, Enum):
+    """Where individuals train: a local process pool, Ray tasks, or inline in this process."""
+
+    LOCAL = "local"
+    RAY = "ray"
+    INLINE = "inline"
+    default = "local"
+
+
+def _check_plugin(spec: str, name: str) -> None:
+    module, sep, attr = str(spec).partition(":")
+    if not sep or not module or not attr:
+        raise ConfigError(f"{name} must be 'module:function', got {spec!r}")
+
+
+def _freeze_options(options) -> tuple[tuple[str, Any], ...]:
+    if isinstance(options, tuple) and all(isinstance(p, tuple) and len(p) == 2 for p in options):
+        options = dict(options)
+    if not isinstance(options, dict):
+        raise ConfigError(f"train_options must be a table of TrainConfig fields, got {options!r}")
+    options = dict(options)
+    for key, value in options.items():
+        if not isinstance(key, str) or key in ("steps", "seed", "physics", "threads"):
+            raise ConfigError(f"train_options cannot set {key!r}: it is an evolution field")
+        if isinstance(value, (list, tuple)):
+            value = tuple(value)
+            items = value
+        else:
+            items = (value,)
+        if any(v is None or not isinstance(v, (bool, int, float, str)) for v in items):
+            raise ConfigError(f"train_options.{key} must be a number, string, boolean or a list of them")
+        options[key] = value
+    return tuple(sorted(options.items()))
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+    """Everything that determines the result of an evolution run (saved as config.toml).
+
+    The algorithm is the paper's (mu + lambda) evolution strategy; see docs/evolution.md.
+    """
+
+    #: race track, a bundled name (circle, figure8, shuttlerun, slalom) or a track file
+    track: str = "circle"
+    #: preset this configuration started from (informational)
+    preset: str = "quick"
+    #: parents kept per generation (paper 24)
+    mu: int = 4
+    #: offspring per generation (paper 24); "lambda" in files and on the command line
+    lambda_: int = 4
+    #: generations after the initial population (paper 40)
+    generations: int = 3
+    #: environment steps of PPO per training (paper 2.5e8)
+    steps: int = 1_000_000
+    #: physics of the training environment: "realistic" or "paper"
+    physics: str = "realistic"
+    #: torch/simulator threads of every training; fixed so results do not depend on workers
+    threads: int = 1
+    #: run seed; every random draw derives from it plus a key (see hexsitl.evolution.seeds)
+    seed: int = 0
+    #: arms per body
+    n_arms: int = 6
+    #: propeller of every arm (table key), which also sets the repair boxes (H x H x 2H)
+    propeller: str = "5in"
+    #: tournament size (sampling with replacement)
+    tournament_size: int = 3
+    #: mutation noise, fraction of each parameter's range (paper 0.05)
+    mutation_sigma: float = 0.05
+    #: most single-parameter moves the repair may make before a genome counts as unrepairable
+    repair_max_moves: int = 32
+    #: most redraws (initial genomes, or offspring mutations) before the run gives up
+    max_redraws: int = 2000
+    #: hover test mode used to filter bodies: "free" (paper), "level" or "reference"
+    hover_mode: str = "free"
+    #: train offspring that fail the hover test anyway (reference behaviour: False, fitness 0)
+    train_infeasible: bool = False
+    #: baseline body, an airframe name or file, trained with the same budget
+    baseline: str = "hexacopter"
+    #: baseline trainings during the run (seeds keyed "baseline", 0..k-1)
+    baseline_replicates: int = 1
+    #: retrainings from scratch of the best body and the baseline at the end (fresh seeds)
+    fresh_seeds: int = 3
+    #: the public code's rule: a crash in the evaluation rollout scores 0 gates
+    crash_means_zero: bool = False
+    #: sliding-median window (episodes) of the learning-dynamics metrics (paper 1000)
+    dynamics_window: int = 1000
+    #: extra TrainConfig fields (PPO knobs), as sorted (name, value) pairs; a table in TOML
+    train_options: tuple = ()
+    #: plugin: "module:function" taking an IndividualTask and returning an IndividualOutcome
+    evaluator: str = DEFAULT_EVALUATOR
+    #: plugin: "module:function" with hover(airframe, mode=...) -> result with .feasible
+    hover_test: str = DEFAULT_HOVER_TEST
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        set_("physics", Physics.parse(self.physics).value)
+        set_("train_options", _freeze_options(self.train_options))
+        ints = dict(mu=1, lambda_=1, generations=0, steps=1, threads=1, tournament_size=1,
+                    repair_max_moves=1, max_redraws=1, baseline_replicates=0, fresh_seeds=0,
+                    dynamics_window=1)
+        for name, low in ints.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                if isinstance(value, float) and value.is_integer():
+                    value = int(value)
+                    set_(name, value)
+                else:
+                    raise ConfigError(f"{_key(name)} must be an integer, got {value!r}")
+            if value < low:
+                raise ConfigError(f"{_key(name)} must be >= {low}, got {value}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
+            raise ConfigError(f"seed must be an integer in [0, 2^63), got {self.seed!r}")
+        if not MIN_ARMS <= self.n_arms <= MAX_ARMS:
+            raise ConfigError(f"n_arms must be in {MIN_ARMS}..{MAX_ARMS}, got {self.n_arms}")
+        if self.propeller not in PROPELLERS:
+            raise ConfigError(f"unknown propeller {self.propeller!r}; choose one of {sorted(PROPELLERS)}")
+        if not (isinstance(self.mutation_sigma, (int, float)) and math.isfinite(self.mutation_sigma)
+                and 0 < self.mutation_sigma <= 1):
+            raise ConfigError(f"mutation_sigma must be in (0, 1], got {self.mutation_sigma!r}")
+        if self.hover_mode not in HOVER_MODES:
+            raise ConfigError(f"hover_mode must be one of {HOVER_MODES}, got {self.hover_mode!r}")
+        if self.preset not in [p.value for p in Preset if p.name != "default"] + ["custom"]:
+            raise ConfigError(f"unknown preset {self.preset!r}; choose quick or paper")
+        _check_plugin(self.evaluator, "evaluator")
+        _check_plugin(self.hover_test, "hover_test")
+        for name in ("track", "baseline"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise ConfigError(f"{name} must be a non-empty string")
+
+    # ---- derived -------------------------------------------------------------------------
+    @property
+    def train_options_dict(self) -> dict:
+        """The extra TrainConfig fields as a dict (list values as lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in self.train_options}
+
+    @property
+    def total_trainings(self) -> int:
+        """Upper bound of trainings in the run (offspring failing the hover test skip theirs)."""
+        return (self.mu + self.baseline_replicates + self.generations * self.lambda_
+                + 2 * self.fresh_seeds)
+
+    def replace(self, **changes) -> "EvolutionConfig":
+        """A copy with some fields changed (validated again); "lambda" is accepted for lambda_."""
+        if "lambda" in changes:
+            changes["lambda_"] = changes.pop("lambda")
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ConfigError(f"unknown evolution setting(s): {', '.join(sorted(unknown))}")
+        return dataclasses.replace(self, **changes)
+
+    # ---- serialisation -------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """Plain dict with file keys ("lambda", train_options as a table)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == "train_options":
+                value = {k: list(v) if isinstance(v, tuple) else v for k, v in value}
+            out[_key(f.name)] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict, source=None) -> "EvolutionConfig":
+        """Inverse of to_dict; unknown keys raise FileFormatError (from a file) or ConfigError."""
+        if not isinstance(data, dict):
+            raise ConfigError("an evolution config must be a table")
+        known = {_key(f.name): f.name for f in dataclasses.fields(cls)}
+        kwargs = {}
+        for key, value in data.items():
+            if key not in known:
+                problem = f"unknown key; allowed keys: {', '.join(sorted(known))}"
+                if source is not None:
+                    raise FileFormatError(source, key, problem)
+                raise ConfigError(f"{key}: {problem}")
+            kwargs[known[key]] = value
+        return cls(**kwargs)
+
+    def to_toml(self) -> str:
+        return "# hexsitl evolution config\n" + tomli_w.dumps(self.to_dict())
+
+    def save(self, path) -> Path:
+        """Write this config as TOML (exact round trip through `load`)."""
+        path = Path(path)
+        path.write_text(self.to_toml())
+        return path
+
+    @classmethod
+    def load(cls, path) -> "EvolutionConfig":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, UnicodeDecodeError) as exc:
+            raise FileFormatError(path, None, f"cannot read ({exc})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise FileFormatError(path, None, f"not valid TOML ({exc})") from None
+        try:
+            return cls.from_dict(data, source=path)
+        except ConfigError as exc:
+            raise FileFormatError(path, None, str(exc)) from None
+
+    @classmethod
+    def preset_config(cls, preset: str | Preset = Preset.QUICK, **overrides) -> "EvolutionConfig":
+        """The named preset with some fields overridden (None values are ignored)."""
+        try:
+            p = Preset(preset.value if isinstance(preset, Preset) else str(preset))
+        except ValueError:
+            raise ConfigError(f"unknown preset {preset!r}; choose quick or paper") from None
+        base = PRESETS[p.value]
+        return base.replace(**{k: v for k, v in overrides.items() if v is not None})
+
+
+def _key(name: str) -> str:
+    return "lambda" if name == "lambda_" else name
+
+
+#: the presets; quick must finish on a 2-core machine in about 15 minutes for one track
+#: (its step budget is a placeholder until the training speed is measured)
+PRESETS: dict[str, EvolutionConfig] = {
+    "quick": EvolutionConfig(preset="quick"),
+    "paper": EvolutionConfig(preset="paper", mu=24, lambda_=24, generations=40,
+                             steps=250_000_000),
+}
+
+
+@dataclass(frozen=True)
+class ExecutionConfig:
+    """How a run executes; changing it never changes the result.
+
+    Attributes:
+        backend: local (process pool), ray (Ray tasks) or inline (this process, for debugging).
+        workers: concurrent trainings for the local backend; 0 = cores // threads.
+        address: Ray cluster address (None starts or reuses a local Ray instance).
+    """
+
+    backend: Backend = Backend.LOCAL
+    workers: int = 0
+    address: str | None = None
+
+    def __post_init__(self):
+        try:
+            object.__setattr__(self, "backend", Backend(getattr(self.backend, "value", self.backend)))
+        except ValueError:
+            raise ConfigError(f"unknown backend {self.backend!r}; choose local, ray or inline") from None
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 0:
+            raise ConfigError(f"workers must be an integer >= 0, got {self.workers!r}")
+        if self.address is not None and self.backend is not Backend.RAY:
+            raise ConfigError("--address needs --backend ray")
+
+    def resolved_workers(self, threads: int) -> int:
+        """Workers to start: the given count, or cores // threads (at least 1)."""
+        import os
+
+        if self.workers:
+            return self.workers
+        return max(1, (os.cpu_count() or 1) // max(1, threads))
+
+    def to_dict(self) -> dict:
+        return {"backend": self.backend.value, "workers": self.workers, "address": self.address}
+
+
+__all__ = ["Backend", "DEFAULT_EVALUATOR", "DEFAULT_HOVER_TEST", "EvolutionConfig",
+           "ExecutionConfig", "PRESETS", "Preset"]

@@ -1,0 +1,203 @@
+"""Evaluating one individual: the production evaluator (PPO training + 12 s rollout) and the worker wrapper.
+
+Plugin hook: an evaluator is any importable ``module:function`` taking an `IndividualTask` and
+returning an `IndividualOutcome`; select it with ``hexsitl evolve --evaluator module:function``
+(it is saved with the run, so a resumed run uses it too). It must be deterministic given the
+task (seed and threads included) and write its artefacts only into ``task.out_dir``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import math
+import os
+import shutil
+import socket
+import sys
+import tempfile
+import time
+import traceback
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib as _toml
+else:  # pragma: no cover
+    import tomli as _toml
+
+from hexsitl.errors import ConfigError, HexsitlError, TrainingError
+from hexsitl.evolution.task import Finished, IndividualOutcome, IndividualTask, to_jsonable
+
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def load_plugin(spec: str, what: str = "plugin"):
+    """Import the callable named by "module:function" (attribute paths with dots allowed)."""
+    module_name, _, attr = str(spec).partition(":")
+    if not module_name or not attr:
+        raise ConfigError(f"{what} must be 'module:function', got {spec!r}")
+    try:
+        obj = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(f"{what} {spec!r}: cannot import {module_name!r} ({exc})") from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ConfigError(f"{what} {spec!r}: {module_name!r} has no attribute {attr!r}") from None
+    if not callable(obj):
+        raise ConfigError(f"{what} {spec!r} is not callable")
+    return obj
+
+
+def train_and_evaluate(task: IndividualTask) -> IndividualOutcome:
+    """The production evaluator: `hexsitl.learning.train` then `evaluate` (gates in 12 s).
+
+    The evaluation rollout is deterministic (fixed start, deterministic policy), so one
+    rollout is the fitness.
+
+    Writes model.zip, normalisation.npz, config.toml, airframe.toml, track.toml and
+    episodes.csv into task.out_dir.
+    """
+    from hexsitl.learning import TrainConfig, evaluate, train
+    from hexsitl.models.airframe import Airframe
+    from hexsitl.tracks import Track
+
+    airframe = Airframe.from_genome(task.genome_array(), task.propeller, name=task.name)
+    track = Track.from_dict(_toml.loads(task.track_toml), source=f"{task.key} track")
+    config = TrainConfig(**task.train_config_kwargs())
+    t0 = time.perf_counter()
+    result = train(airframe, track, config, task.out_dir)
+    t1 = time.perf_counter()
+    ev = evaluate(result.out_dir, track, crash_means_zero=task.crash_means_zero)
+    t2 = time.perf_counter()
+    out = Path(result.out_dir)
+    return IndividualOutcome(
+        fitness=float(ev.gates), gates=int(ev.gates),
+        lap_time=None if ev.lap_time is None else float(ev.lap_time),
+        max_reward=None if ev.max_reward is None else float(ev.max_reward),
+        crashed=bool(ev.crashed), steps=int(result.steps),
+        train_seconds=float(result.seconds if result.seconds else t1 - t0), eval_seconds=t2 - t1,
+        episode_rewards=np.asarray(result.episode_rewards, dtype=float),
+        episode_steps=np.asarray(result.episode_steps, dtype=np.int64),
+        model_path=str(out / "model.zip"), normalisation_path=str(out / "normalisation.npz"),
+        extra={"crash": ev.crash, "episode_return": float(ev.episode_return),
+               "eval_steps": int(ev.steps)})
+
+
+def set_thread_count(threads: int) -> None:
+    """Pin BLAS/OpenMP threads (effective before torch loads) and torch's, if already loaded."""
+    for name in _THREAD_VARIABLES:
+        os.environ[name] = str(threads)
+    if "torch" in sys.modules:
+        torch = sys.modules["torch"]
+        if torch.get_num_threads() != threads:
+            torch.set_num_threads(threads)
+
+
+def clean_dir(path) -> Path:
+    """Remove a (possibly half-written) artefact folder and create it empty."""
+    path = Path(path)
+    if path.exists():
+        shutil.rmtree(path)
+    path.mkdir(parents=True)
+    return path
+
+
+def _relative(path, root: Path, key: str) -> str | None:
+    if path is None:
+        return None
+    p = Path(path)
+    p = p if p.is_absolute() else root / p
+    try:
+        return p.resolve().relative_to(root.resolve()).as_posix()
+    except ValueError:
+        raise TrainingError(f"{key}: evaluator wrote {p} outside its folder {root}") from None
+
+
+def _zip_dir(root: Path) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+        for file in sorted(root.rglob("*")):
+            if file.is_file():
+                zf.write(file, file.relative_to(root).as_posix())
+    return buffer.getvalue()
+
+
+def unpack_artefacts(data: bytes, out_dir) -> None:
+    """Write shipped artefacts into a clean out_dir."""
+    root = clean_dir(out_dir)
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        for name in zf.namelist():
+            if name.startswith("/") or ".." in Path(name).parts:
+                raise TrainingError(f"shipped artefact with an unsafe name: {name!r}")
+        zf.extractall(root)
+
+
+def run_task(evaluator: str, task: IndividualTask, window: int = 1000, ship: bool = False) -> Finished:
+    """Worker entry point: run the evaluator on a clean folder and compute the learning metrics.
+
+    Args:
+        evaluator: "module:function" of the evaluator.
+        task: the training to run.
+        window: sliding-median window of the learning-dynamics metrics (episodes).
+        ship: train in a temporary folder and return it zipped (workers on other machines).
+    Returns:
+        Finished, its outcome paths relative to the out_dir.
+    """
+    try:
+        return _run_task(evaluator, task, window, ship)
+    except HexsitlError as exc:
+        raise TrainingError(f"training {task.key} failed: {exc}") from None
+    except Exception as exc:  # a bug in the evaluator: name it and where it happened
+        frame = traceback.extract_tb(exc.__traceback__)[-1]
+        raise TrainingError(f"training {task.key} failed: {type(exc).__name__}: {exc} "
+                            f"({Path(frame.filename).name}:{frame.lineno})") from None
+
+
+def _run_task(evaluator: str, task: IndividualTask, window: int, ship: bool) -> Finished:
+    from hexsitl.metrics.learning import learning_dynamics
+
+    set_thread_count(task.threads)
+    fn = load_plugin(evaluator, "evaluator")
+    t0 = time.perf_counter()
+    tmp = tempfile.mkdtemp(prefix="hexsitl-") if ship else None
+    try:
+        work = clean_dir(tmp if ship else task.out_dir)
+        outcome = fn(replace(task, out_dir=str(work)) if ship else task)
+        if not isinstance(outcome, IndividualOutcome):
+            raise TrainingError(f"{task.key}: evaluator {evaluator} returned "
+                                f"{type(outcome).__name__}, not an IndividualOutcome")
+        rewards = np.asarray(outcome.episode_rewards, dtype=float).reshape(-1)
+        steps = np.asarray(outcome.episode_steps, dtype=np.int64).reshape(-1)
+        if rewards.shape != steps.shape:
+            raise TrainingError(f"{task.key}: {rewards.size} episode rewards but {steps.size} episode steps")
+        if not _finite(outcome.fitness):
+            raise TrainingError(f"{task.key}: fitness is not finite ({outcome.fitness})")
+        dynamics = (to_jsonable(learning_dynamics(rewards, steps, window).to_dict())
+                    if rewards.size else None)
+        outcome = replace(outcome, episode_rewards=rewards, episode_steps=steps,
+                          model_path=_relative(outcome.model_path, work, task.key),
+                          normalisation_path=_relative(outcome.normalisation_path, work, task.key),
+                          extra=to_jsonable(outcome.extra or {}))
+        artefacts = _zip_dir(work) if ship else None
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return Finished(outcome=outcome, dynamics=dynamics, host=socket.gethostname(), pid=os.getpid(),
+                    seconds=time.perf_counter() - t0, artefacts=artefacts)
+
+
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+__all__ = ["clean_dir", "load_plugin", "run_task", "set_thread_count", "train_and_evaluate",
+           "unpack_artefacts"]

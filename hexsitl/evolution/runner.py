@@ -1,0 +1,321 @@
+"""The generational loop of the (mu + lambda) evolution, resumable at any point from its run store.
+
+The loop is a pure function of the configuration and the records already in the store:
+
+1. generation 0: mu hover-feasible random bodies, trained, plus the baseline trainings;
+2. generation g = 1..G: lambda offspring bred from the population of g-1 (tournament,
+   mutation, repair), trained (or fitness 0 untrained when they fail the hover test), then
+   truncation of parents + offspring to the mu best;
+3. the best body of the last population and the baseline, each retrained with K fresh seeds.
+
+Bodies of a generation are written in one transaction before training; each training result
+is written in one transaction after its artefact folder is complete; a generation's
+population after all its trainings. A resumed run skips everything recorded and reruns the
+rest, and because every random draw is keyed by (generation, slot, attempt) or by individual
+id, it ends with exactly the result of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hexsitl.errors import ConfigError, RunStoreError
+from hexsitl.evolution.backends import make_backend
+from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, ExecutionConfig
+from hexsitl.evolution.evaluator import load_plugin
+from hexsitl.evolution.operators import truncation
+from hexsitl.evolution.population import breed, draw_initial, individual_id
+from hexsitl.evolution.records import GenerationRecord
+from hexsitl.evolution.seeds import Stream, derive_seed
+from hexsitl.evolution.store import RunStore, now, store_path
+from hexsitl.evolution.task import IndividualTask, TaskKind
+from hexsitl.metrics.morphology import diversity, novelty
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A progress report, sent after every recorded training and every closed generation.
+
+    Attributes:
+        phase: "initial", "generation", "fresh" or "finished".
+        generation: generation being worked on (0 = initial population).
+        generations: generations in the run.
+        done: trainings recorded (fitness-0 verdicts included); total: the planned maximum.
+        best_fitness, mean_fitness: of the last closed generation's population (None before).
+        key: the training just recorded, if any.
+    """
+
+    phase: str
+    generation: int
+    generations: int
+    done: int
+    total: int
+    best_fitness: float | None
+    mean_fitness: float | None
+    key: str | None = None
+
+
+def _preflight(config: EvolutionConfig) -> None:
+    """Fail early: plugins importable, and the real trainer present with valid options."""
+    load_plugin(config.evaluator, "evaluator")
+    load_plugin(config.hover_test, "hover test")
+    if config.evaluator == DEFAULT_EVALUATOR:
+        from hexsitl.learning import TrainConfig
+
+        try:
+            TrainConfig(steps=config.steps, seed=0, physics=config.physics, threads=config.threads,
+                        **config.train_options_dict)
+        except TypeError as exc:
+            raise ConfigError(f"train_options: {exc}") from None
+
+
+def start_run(run_dir, config: EvolutionConfig) -> RunStore:
+    """Create a run folder: the store, config.toml, the track and the baseline body."""
+    from hexsitl.models.airframe import Airframe
+    from hexsitl.tracks import Track
+
+    run_dir = Path(run_dir)
+    if store_path(run_dir).exists():
+        raise RunStoreError(f"{run_dir} already holds a run; resume it with --resume {run_dir}")
+    _preflight(config)
+    track = Track.load(config.track)
+    baseline = Airframe.load(config.baseline)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    track.save(run_dir / "track.toml")
+    baseline.save(run_dir / "baseline.toml")
+    config.save(run_dir / "config.toml")
+    store = RunStore.create(run_dir, config)
+    store.set_meta("baseline", {"name": baseline.name, "propeller": baseline.propeller.name,
+                                "genome": baseline.genome.tolist()})
+    return store
+
+
+class _Loop:
+    """One session of a run: drives the store to completion through a backend."""
+
+    def __init__(self, store: RunStore, execution: ExecutionConfig, on_progress):
+        self.store, self.cfg, self.execution = store, store.config, execution
+        self.on_progress = on_progress or (lambda p: None)
+        self.run_dir = store.run_dir
+        self.track_toml = (self.run_dir / "track.toml").read_text(encoding="utf-8")
+        self.baseline = store.meta("baseline")
+        self._hover = None
+        self.phase, self.generation = "initial", 0
+        self.done = len(store.training_keys())
+
+    @property
+    def hover_fn(self):
+        if self._hover is None:
+            self._hover = load_plugin(self.cfg.hover_test, "hover test")
+        return self._hover
+
+    # ---- progress ------------------------------------------------------------------------
+    def report(self, key: str | None = None) -> None:
+        gens = self.store.generations()
+        last = gens[-1] if gens else None
+        self.on_progress(Progress(self.phase, self.generation, self.cfg.generations, self.done,
+                                  self.cfg.total_trainings, last and last.best_fitness,
+                                  last and last.mean_fitness, key))
+
+    # ---- tasks ---------------------------------------------------------------------------
+    def task(self, kind: TaskKind, key: str, genome, individual: int | None, seed: int,
+             propeller: str, name: str) -> IndividualTask:
+        cfg = self.cfg
+        return IndividualTask(
+            key=key, kind=kind.value, individual=individual,
+            genome=tuple(tuple(float(v) for v in arm) for arm in np.asarray(genome)),
+            propeller=propeller, name=name, seed=seed, steps=cfg.steps, physics=cfg.physics,
+            threads=cfg.threads, track_toml=self.track_toml, out_dir=str(self.run_dir / key),
+            train_options=cfg.train_options, crash_means_zero=cfg.crash_means_zero)
+
+    def individual_task(self, rec) -> IndividualTask:
+        return self.task(TaskKind.INDIVIDUAL, f"ind/{rec.id:05d}", rec.genome, rec.id,
+                         derive_seed(self.cfg.seed, Stream.TRAIN, rec.id), self.cfg.propeller,
+                         f"ind{rec.id:05d}")
+
+    def baseline_task(self, kind: TaskKind, replicate: int, stream: Stream) -> IndividualTask:
+        b = self.baseline
+        return self.task(kind, f"{kind.value}/{replicate}", b["genome"], None,
+                         derive_seed(self.cfg.seed, stream, replicate), b["propeller"], b["name"])
+
+    def train(self, tasks: list[IndividualTask], untrained: list[IndividualTask] = ()) -> None:
+        """Record the fitness-0 verdicts, then run the tasks not yet recorded."""
+        known = self.store.training_keys()
+        for task in untrained:
+            if task.key not in known:
+                self.store.add_training(task, None)
+                self.done += 1
+                self.report(task.key)
+        todo = [t for t in tasks if t.key not in known]
+        if not todo:
+            return
+        for task, finished in self.backend.run(todo):
+            self.store.add_training(task, finished, Path(task.out_dir).relative_to(self.run_dir).as_posix())
+            self.done += 1
+            self.report(task.key)
+
+    # ---- generations ---------------------------------------------------------------------
+    def bodies(self, generation: int, parents: GenerationRecord | None):
+        """The individuals of a generation, made and stored first if needed."""
+        cfg = self.cfg
+        count = cfg.mu if generation == 0 else cfg.lambda_
+        existing = self.store.individuals(generation)
+        if len(existing) == count:
+            return existing
+        if existing:
+            raise RunStoreError(f"{self.store.path}: generation {generation} holds {len(existing)} "
+                                f"of {count} bodies")
+        if parents is None:
+            made = [draw_initial(cfg, slot, self.hover_fn) for slot in range(count)]
+            reference = [b.genome for b in made]
+        else:
+            by_id = {r.id: r for r in self.store.individuals()}
+            genomes = [by_id[i].genome for i in parents.population]
+            made = [breed(cfg, generation, slot, parents.population, genomes, parents.fitness,
+                          self.hover_fn) for slot in range(count)]
+            reference = genomes
+        d_max = float(_max_distance(reference))
+        rows = [(individual_id(cfg, generation, slot), slot, b, novelty(b.genome, reference, d_max=d_max))
+                for slot, b in enumerate(made)]
+        self.store.add_bodies(generation, rows)
+        return self.store.individuals(generation)
+
+    def run_generation(self, generation: int, parents: GenerationRecord | None) -> GenerationRecord:
+        self.generation = generation
+        bodies = self.bodies(generation, parents)
+        trains = [b.feasible or self.cfg.train_infeasible for b in bodies]
+        tasks = [self.individual_task(b) for b, t in zip(bodies, trains) if t]
+        skipped = [self.individual_task(b) for b, t in zip(bodies, trains) if not t]
+        if generation == 0:
+            tasks += [self.baseline_task(TaskKind.BASELINE, r, Stream.BASELINE)
+                      for r in range(self.cfg.baseline_replicates)]
+        self.train(tasks, skipped)
+        fitness = {t.individual: t.fitness for t in self.store.trainings(TaskKind.INDIVIDUAL.value)}
+        ids = list(parents.population if parents else ()) + [b.id for b in bodies]
+        f = np.array([fitness[i] for i in ids])
+        keep = truncation(f, self.cfg.mu, np.array(ids))
+        population = tuple(int(ids[k]) for k in keep)
+        by_id = {r.id: r for r in self.store.individuals()}
+        rec = GenerationRecord(
+            generation=generation, population=population,
+            fitness=tuple(float(f[k]) for k in keep), best_fitness=float(f[keep].max()),
+            mean_fitness=float(f[keep].mean()),
+            diversity=diversity([by_id[i].genome for i in population]),
+            novelty=float(np.mean([b.novelty for b in bodies])), finished=now())
+        self.store.add_generation(rec)
+        self.report()
+        return rec
+
+    def run_fresh(self, final: GenerationRecord) -> None:
+        self.phase, k = "fresh", self.cfg.fresh_seeds
+        best = next(r for r in self.store.individuals() if r.id == final.population[0])
+        best_tasks = [self.task(TaskKind.FRESH_BEST, f"{TaskKind.FRESH_BEST.value}/{r}", best.genome,
+                                best.id, derive_seed(self.cfg.seed, Stream.FRESH, r),
+                                self.cfg.propeller, f"ind{best.id:05d}") for r in range(k)]
+        base_tasks = [self.baseline_task(TaskKind.FRESH_BASELINE, r, Stream.FRESH) for r in range(k)]
+        if best.feasible or self.cfg.train_infeasible:
+            self.train(best_tasks + base_tasks)
+        else:
+            self.train(base_tasks, best_tasks)
+
+    def drive(self) -> None:
+        done = {g.generation: g for g in self.store.generations()}
+        previous = None
+        for generation in range(self.cfg.generations + 1):
+            self.phase = "initial" if generation == 0 else "generation"
+            previous = done.get(generation) or self.run_generation(generation, previous)
+        self.run_fresh(previous)
+        self.phase = "finished"
+        self.store.set_meta("status", "finished")
+        self.report()
+
+
+def _max_distance(genomes) -> float:
+    from hexsitl.metrics.morphology import distance_matrix
+
+    return float(distance_matrix(genomes).max()) if len(genomes) > 1 else 0.0
+
+
+def run(run_dir, execution: ExecutionConfig | None = None,
+        on_progress: Callable[[Progress], None] | None = None) -> Path:
+    """Drive an existing run to completion (a fresh run after `start_run`, or a resume).
+
+    Ctrl-C (KeyboardInterrupt) and errors stop the workers and leave a resumable store.
+    Returns the run folder.
+    """
+    execution = execution or ExecutionConfig()
+    lock = _lock(run_dir)
+    try:
+        store = RunStore.open(run_dir, readonly=False, check=True)
+    except BaseException:
+        lock.close()
+        raise
+    try:
+        if store.meta("status") == "finished":
+            return store.run_dir
+        loop = _Loop(store, execution, on_progress)
+        loop.backend = make_backend(execution, store.config.evaluator, store.config.dynamics_window,
+                                    store.config.threads)
+        session = store.begin_session(execution.to_dict(), socket.gethostname(), os.getpid())
+        store.set_meta("status", "running")
+        outcome = "failed"
+        try:
+            loop.report()
+            loop.drive()
+            outcome = "finished"
+        except KeyboardInterrupt:
+            outcome = "interrupted"
+            loop.backend.abort()
+            raise
+        except BaseException:
+            loop.backend.abort()
+            raise
+        finally:
+            loop.backend.close()
+            store.end_session(session, outcome)
+            if outcome != "finished":
+                store.set_meta("status", outcome)
+    finally:
+        store.close()
+        lock.close()
+    return Path(run_dir)
+
+
+def _lock(run_dir):
+    """Hold RUN/run.lock (released when the process ends, kill -9 included): one writer per run."""
+    path = store_path(run_dir)
+    if not path.is_file():
+        raise RunStoreError(f"no run store at {path}")
+    handle = open(path.parent / "run.lock", "a+")
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return handle
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise RunStoreError(f"{path.parent} is being run by another process") from None
+    return handle
+
+
+def evolve(config: EvolutionConfig, run_dir, execution: ExecutionConfig | None = None,
+           on_progress: Callable[[Progress], None] | None = None) -> Path:
+    """Start a new run in `run_dir` and drive it to completion."""
+    start_run(run_dir, config).close()
+    return run(run_dir, execution, on_progress)
+
+
+def resume(run_dir, execution: ExecutionConfig | None = None,
+           on_progress: Callable[[Progress], None] | None = None) -> Path:
+    """Continue a run that was stopped (kill -9 included); a finished run returns at once."""
+    return run(run_dir, execution, on_progress)
+
+
+__all__ = ["Progress", "evolve", "resume", "run", "start_run"]
