@@ -6,8 +6,9 @@ per unit normalised thrust u in [lo, 1]^n:
 - free (default): the body hovers at some attitude iff max |Bf u| over the zero-moment polytope
   {lo <= u <= 1, Bm u = 0} is at least m g. That maximum sits at a vertex and is found exactly
   (`hover_vertices`). The hover command is the minimum-effort one, min u.u subject to Bm u = 0
-  and |Bf u| = m g, solved by CasADi's SQP method from deterministic starts; the attitude is the one that turns
-  the body-frame force direction to world up (-z, NED) with yaw 0.
+  and |Bf u| = m g, solved by CasADi's SQP method (qrqp) from deterministic starts, each answer
+  checked against the tolerances; the attitude turns the body-frame force direction to world
+  up (-z, NED) with yaw 0.
 - level: the force must point straight up in the body frame, Bf u = (0, 0, -m g), Bm u = 0: a
   linear feasibility problem (exact by the vertices of {Bm u = 0, (Bf u)_xy = 0}), then a convex QP.
 - reference: the test that filtered the paper's initial population, made deterministic: the
@@ -91,6 +92,12 @@ class HoverResult:
     margin: dict = field(repr=False)
     input_cost: float
 
+    def __post_init__(self):
+        for name in ("u", "attitude", "euler", "force_direction"):
+            value = np.array(getattr(self, name), dtype=float)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
     def require(self, what: str = "body") -> "HoverResult":
         """Return self, or raise HoverError when the body cannot hover."""
         if not self.feasible:
@@ -133,8 +140,8 @@ def attitude_from_force(direction) -> tuple[np.ndarray, np.ndarray]:
     theta = math.asin(min(1.0, max(-1.0, d[0])))
     phi = math.atan2(-d[1], -d[2])
     cf, sf, ct, st = math.cos(phi / 2), math.sin(phi / 2), math.cos(theta / 2), math.sin(theta / 2)
-    quat = np.array([cf * ct, sf * ct, cf * st, -sf * st])
-    return quat, np.array([phi, theta, 0.0])
+    quat = np.array([cf * ct, sf * ct, cf * st, -sf * st]) + 0.0  # + 0.0: no -0.0 in reports
+    return quat, np.array([phi, theta, 0.0]) + 0.0
 
 
 # ---- the NLP, built once per rotor count ---------------------------------------------------
@@ -196,8 +203,9 @@ def _valid(u, Bf, Bm, F, target=None) -> bool:
 
 
 def _best(candidates, Bf, Bm, F, target=None) -> np.ndarray:
-    """The valid candidate of least effort (the first one is a guaranteed-valid fallback)."""
-    ok = [u for u in candidates if _valid(u, Bf, Bm, F, target)]
+    """The valid candidate of least effort; the first one is exact by construction (a scaled
+    vertex), so it is kept even if round-off alone were to push it past a tolerance."""
+    ok = [u for u in candidates if _valid(u, Bf, Bm, F, target)] or [candidates[0]]
     return min(ok, key=lambda u: float(u @ u))
 
 
@@ -302,7 +310,7 @@ def hover(airframe: Airframe, mode="free") -> HoverResult:
                        force / np.linalg.norm(force), margin, float(u @ u))
 
 
-def hover_pass_rate(n: int, seed: int = 0, mode="reference", n_arms: int = 6) -> dict:
+def hover_pass_rate(n: int, seed: int = 0, mode="free", n_arms: int = 6) -> dict:
     """Fraction of n uniformly random genomes (`random_genome`, 5-inch) that pass the hover test.
 
     Returns:

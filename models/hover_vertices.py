@@ -75,8 +75,8 @@ def polytope_vertices(A, b, lo, hi) -> np.ndarray:
     if not np.any(ok):
         return np.zeros((0, n))
     MF, MN, corners, free_i, fixed_i = MF[ok], MN[ok], corners[ok], free[ok], fixed[ok]
-    rhs = c[None, None, :] - np.einsum("crk,cbk->cbr", MN, corners)  # (C, B, r)
-    uf = np.einsum("crs,cbs->cbr", np.linalg.inv(MF), rhs)  # (C, B, r)
+    rhs = c[None, None, :] - corners @ np.swapaxes(MN, 1, 2)  # (C, B, r)
+    uf = rhs @ np.swapaxes(np.linalg.inv(MF), 1, 2)  # (C, B, r): MF^-1 rhs per corner
     lo_f, hi_f = lo[free_i][:, None, :], hi[free_i][:, None, :]
     inside = np.all((uf >= lo_f - BOUND_TOL) & (uf <= hi_f + BOUND_TOL), axis=-1)  # (C, B)
     uf = np.clip(uf, lo_f, hi_f)
