@@ -1,0 +1,303 @@
+"""Batched racing-env core in compiled C: the same envs as NumpyRaceCore, one C call per step.
+
+`CompiledRaceCore` has the interface and the semantics of `hexsitl.env.core.NumpyRaceCore`.
+Each `step` is one call into hexsitl/csrc/env_core.c, which maps actions to commands, runs the
+physics batch generated from the CasADi model (`hexsitl.codegen`, the same library the
+Simulator uses), then, per env in an OpenMP loop, gate passing, laps, reward, termination,
+terminal observation, auto-reset (start states drawn with the counter RNG of
+`hexsitl.env.rng`, as `hexsitl.env.starts` does) and the observation. Python only slices the
+envs that ended. With the same seed and actions the states, rewards, flags and episode results
+equal the numpy core's bit for bit; realistic-physics observations may differ by a few units in
+the last place of the Euler angles (the C core's vectorised atan2/asin vs numpy's).
+
+Importing this module raises ImportError when no C compiler is available (or
+HEXSITL_NO_COMPILER is set), so `hexsitl.env.factory.make_core` falls back to numpy.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+from functools import lru_cache
+from typing import NamedTuple
+from importlib import resources
+
+import numpy as np
+
+from hexsitl import cbuild
+from hexsitl.env import starts
+from hexsitl.env.config import CrashReason, EnvConfig
+from hexsitl.env.core import StepOut, body_hover_starts
+from hexsitl.errors import ConfigError, SimulationError
+from hexsitl.models.dynamics import Physics
+from hexsitl.observation import OBS_SIZE, gate_observation
+from hexsitl.simulator import pack_params
+
+if cbuild.find_compiler() is None:
+    raise ImportError("the compiled env core needs a C compiler (none found or HEXSITL_NO_COMPILER set)")
+
+_P = ctypes.c_void_p
+_I64 = ctypes.c_int64
+_D = ctypes.c_double
+_D3 = ctypes.c_double * 3
+#: no fused multiply-adds, and no SLP vectorisation (GCC 12 forms fused multiply-add/subtract
+#: from quaternion products there even with -ffp-contract=off): numpy's rounding, op by op
+_FLAGS = ("-ffp-contract=off", "-fno-tree-slp-vectorize")
+
+
+class _Env(ctypes.Structure):
+    """ctypes mirror of `hxe_env` in hexsitl/csrc/env_core.c (same order; checked at load)."""
+
+    _fields_ = (
+        [(k, _I64) for k in ("n_envs", "nx", "nu", "n_params", "n_gates", "episode_steps",
+                             "paper", "loop", "randomise", "hover_start", "threads",
+                             "reason_none", "reason_oob", "reason_nonfinite", "reason_timeout",
+                             "reason_finished", "draw_gate", "draw_gate_pick", "draw_pos",
+                             "draw_vel", "draw_att", "draw_rates")]
+        + [("seed", ctypes.c_uint64)]
+        + [(k, _D) for k in ("dt", "crash_reward", "rate_penalty", "random_gate", "start_yaw")]
+        + [(k, _D3) for k in ("start_pos", "lo", "hi", "pos_w", "vel_w", "att_w", "rate_w")]
+        + [(k, _P) for k in ("gate_pos", "gate_yaw", "gate_cos", "gate_sin", "gate_normal",
+                             "gate_half", "gate_next", "params", "hover_quat", "hover_omega",
+                             "physics", "states", "ep_return", "lap_time_sum", "d_prev",
+                             "episode", "target", "t", "gates", "lap_start", "laps",
+                             "commands", "prev_pos", "invalid", "obs", "reward", "terminal_obs",
+                             "out_return", "out_lap_time", "terminated", "truncated", "done",
+                             "out_length", "out_gates", "out_laps", "out_crash")]
+    )
+
+
+class _Library(NamedTuple):
+    step: object
+    reset: object
+    observe: object
+    euler: object
+    block: int  # envs per block of a step (HXE_BLOCK)
+
+
+@lru_cache(maxsize=None)
+def _library() -> _Library:
+    """The env library's functions and block size (built once, cached on disk)."""
+    folder = resources.files("hexsitl") / "csrc"
+    text = (folder / "env_core.c").read_text()
+    include = '#include "env_math.h"'
+    if text.count(include) != 1:
+        raise SimulationError("hexsitl/csrc/env_core.c must include env_math.h exactly once")
+    text = text.replace(include, (folder / "env_math.h").read_text())
+    prefix = f"hexsitl_env_{hashlib.sha256(text.encode()).hexdigest()[:12]}_"
+    source = f"#define HXE_PREFIX {prefix}\n" + text
+    lib = cbuild.load_library(cbuild.build_library(source, "env-core", extra_flags=_FLAGS))
+    layout = (ctypes.c_int64 * 5)()
+    getattr(lib, prefix + "layout")(layout)
+    expected = (ctypes.sizeof(_Env), _Env.seed.offset, _Env.gate_pos.offset, _Env.out_crash.offset)
+    if tuple(layout)[:4] != expected:
+        raise SimulationError(f"env library layout {tuple(layout)} does not match its ctypes "
+                              f"mirror {expected}")
+    fns = []
+    for name, args, res in (("step", [_P, _P], ctypes.c_long), ("reset", [_P], None),
+                            ("observe", [_P, _P], None), ("euler", [_P, _P, ctypes.c_long], None)):
+        fn = getattr(lib, prefix + name)
+        fn.argtypes, fn.restype = args, res
+        fns.append(fn)
+    return _Library(*fns, block=layout[4])
+
+
+@lru_cache(maxsize=None)
+def _physics(config, n_rotors: int) -> tuple[int, int]:
+    """(address, chunk) of the generated physics batch for (PhysicsConfig, n), parameters packed
+    per chunk: the library the Simulator builds and loads (same source, name and flags)."""
+    from hexsitl import codegen
+
+    generated = codegen.step_source(config, n_rotors)
+    lib = cbuild.load_library(cbuild.build_library(
+        generated.source, f"step-{config.physics.value}{n_rotors}"))
+    block = _library().block
+    if block % generated.chunk:
+        raise SimulationError(f"physics chunk {generated.chunk} does not divide the env block {block}")
+    return ctypes.cast(getattr(lib, generated.packed_symbol), _P).value, generated.chunk
+
+
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (M, 3) rad of unit quaternions q (M, 4) (w, x, y, z), computed by the C
+    core's own atan2/asin (as in its observations; within a few ulp of observation.quat_to_euler)."""
+    q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 4)
+    out = np.empty((q.shape[0], 3))
+    _library().euler(q.ctypes.data, out.ctypes.data, q.shape[0])
+    return out
+
+
+def _unique_rows(items, fn):
+    """fn(item) per item, computed once per distinct object: list of results in item order."""
+    seen: dict[int, object] = {}
+    for a in items:
+        if id(a) not in seen:
+            seen[id(a)] = fn(a)
+    return [seen[id(a)] for a in items]
+
+
+_INT_STATE = ("episode", "target", "t", "gates", "lap_start", "laps")
+_FLOAT_STATE = ("ep_return", "lap_time_sum", "d_prev")
+
+
+def _state_view(name: str):
+    return property(lambda self: self._state[name], doc=f"env state `{name}` (updated in place)")
+
+
+class CompiledRaceCore:
+    """N racing envs stepped in C. Args as NumpyRaceCore: airframes (one or N), track, config,
+    n_envs, seed, threads (OpenMP threads of the C loop), simulator (optional Simulator whose
+    parameter rows are used; they are packed once, so later `set_airframe` calls do not reach
+    this core).
+
+    The arrays of `step`'s StepOut over all envs (obs (N, 16), reward, terminated, truncated) are
+    buffers of this core, overwritten by the next step or reset: copy them to keep them. The
+    per-ended-env arrays (done_idx, terminal_obs, ep_*) are fresh. `reset` returns a fresh array.
+    Env state (states (N, nx), target, episode, t, gates, laps, lap_start (N,) int; ep_return,
+    lap_time_sum, d_prev (N,) float) are arrays the C code updates in place: write into them
+    (core.states[i, 0:3] = ...), they cannot be replaced.
+    """
+
+    def __init__(self, airframes, track, config: EnvConfig = EnvConfig(), n_envs: int = 1,
+                 seed: int = 0, threads: int = 1, simulator=None):
+        from hexsitl.simulator import Simulator
+
+        if not isinstance(airframes, (list, tuple)):
+            airframes = [airframes] * n_envs
+        if len(airframes) != n_envs:
+            raise ConfigError(f"got {len(airframes)} airframes for {n_envs} envs")
+        self.config, self.track, self.n_envs = config, track, n_envs
+        self.airframes = list(airframes)
+        self.sim = simulator or Simulator(self.airframes, config.physics, threads=threads)
+        if self.sim.n != n_envs or self.sim.config != config.physics:
+            raise ConfigError("the simulator does not match the envs (batch size or physics)")
+        if self.sim.backend != "compiled":
+            raise SimulationError("the compiled env core needs the compiled simulator")
+        self.nx, self.n_act = self.sim.nx, self.sim.nu
+        self.obs_size = OBS_SIZE
+        self.dt = config.physics.dt
+        self.threads = int(threads)
+        quats, omegas = zip(*_unique_rows(self.airframes, lambda a: tuple(
+            r[0] for r in body_hover_starts([a], config))))
+        self.hover_quat = np.ascontiguousarray(quats, dtype=float)
+        self.hover_omega = np.ascontiguousarray(omegas, dtype=float).reshape(n_envs, self.n_act)
+        lib = _library()
+        self._step_fn, self._reset_fn, self._observe_fn = lib.step, lib.reset, lib.observe
+        address, chunk = _physics(config.physics, self.n_act)
+        self._packed = pack_params(np.ascontiguousarray(self.sim.params), chunk)
+        self._allocate()
+        self._env = self._describe(address)
+        self._env_ref = ctypes.addressof(self._env)
+        self.seed = int(seed)
+        self.reset(seed)
+
+    @property
+    def params(self) -> np.ndarray:
+        """(N, 6 n + 24) parameter rows of the bodies (read-only; see Simulator.params)."""
+        return self.sim.params
+
+    # ---- buffers ---------------------------------------------------------------------------
+    def _allocate(self):
+        n, nx, nu = self.n_envs, self.nx, self.n_act
+        self._state = {"states": np.zeros((n, nx))}
+        self._state.update({k: np.zeros(n, dtype=np.int64) for k in _INT_STATE})
+        self._state.update({k: np.zeros(n) for k in _FLOAT_STATE})
+        self._commands, self._prev_pos = np.zeros((n, nu)), np.zeros((n, 3))
+        self._invalid = np.zeros(n, dtype=np.uint8)
+        self._obs, self._terminal_obs = np.zeros((n, OBS_SIZE)), np.zeros((n, OBS_SIZE))
+        self._reward = np.zeros(n)
+        self._out_float = np.zeros((2, n))  # return, lap time
+        self._no_idx, self._no_float = np.zeros(0, np.int64), np.zeros(0)  # when no env ended
+        self._no_obs = np.zeros((0, OBS_SIZE))
+        for empty in (self._no_idx, self._no_float, self._no_obs):
+            empty.setflags(write=False)
+        self._flags = np.zeros((3, n), dtype=np.bool_)  # terminated, truncated, done
+        self._out_int = np.zeros((4, n), dtype=np.int64)  # length, gates, laps, crash
+        tr = self.track
+        g = np.ascontiguousarray(tr.gate_positions, dtype=float)
+        yaw = np.ascontiguousarray(tr.gate_yaws, dtype=float)
+        n_gates = g.shape[0]
+        nxt = (np.arange(n_gates) + 1) % n_gates
+        has_next = np.ones(n_gates, bool) if tr.loop else np.arange(n_gates) + 1 < n_gates
+        zeros = np.zeros((n_gates, 3))
+        # observation entries 12-15 per target gate, from the reference function itself
+        nxt_obs = gate_observation(zeros, zeros, zeros, zeros, g, yaw, g[nxt], yaw[nxt], has_next)
+        self._tables = {"gate_pos": g, "gate_yaw": yaw, "gate_cos": np.cos(yaw),
+                        "gate_sin": np.sin(yaw),
+                        "gate_normal": np.ascontiguousarray(tr.gate_normals, dtype=float),
+                        "gate_half": np.ascontiguousarray(tr.gate_sizes, dtype=float) / 2,
+                        "gate_next": np.ascontiguousarray(nxt_obs[:, 12:16])}
+
+    def _describe(self, physics_address: int) -> _Env:
+        cfg, tr, s = self.config, self.track, self.config.start
+        for name in ("position", "velocity", "attitude", "rates"):
+            if len(getattr(s, name)) != 3:
+                raise ConfigError(f"start.{name} needs 3 half-widths, got {getattr(s, name)!r}")
+        env = _Env(n_envs=self.n_envs, nx=self.nx, nu=self.n_act, n_params=self.params.shape[1],
+                   n_gates=tr.gate_positions.shape[0], episode_steps=cfg.episode_steps,
+                   paper=cfg.physics.physics is Physics.PAPER, loop=bool(tr.loop),
+                   randomise=bool(cfg.randomise), hover_start=bool(cfg.hover_start),
+                   threads=self.threads, reason_none=CrashReason.NONE,
+                   reason_oob=CrashReason.OUT_OF_BOUNDS, reason_nonfinite=CrashReason.NONFINITE,
+                   reason_timeout=CrashReason.TIMEOUT, reason_finished=CrashReason.FINISHED,
+                   draw_gate=starts.D_GATE, draw_gate_pick=starts.D_GATE_PICK,
+                   draw_pos=starts.D_POS, draw_vel=starts.D_VEL, draw_att=starts.D_ATT,
+                   draw_rates=starts.D_RATES,
+                   dt=self.dt, crash_reward=cfg.crash_reward, rate_penalty=cfg.rate_penalty,
+                   random_gate=s.random_gate, start_yaw=float(tr.start_yaw),
+                   start_pos=_D3(*map(float, tr.start_position)),
+                   lo=_D3(*map(float, tr.bounds_min)), hi=_D3(*map(float, tr.bounds_max)),
+                   pos_w=_D3(*s.position), vel_w=_D3(*s.velocity), att_w=_D3(*s.attitude),
+                   rate_w=_D3(*s.rates), physics=physics_address)
+        arrays = dict(self._tables, **self._state, params=self._packed, hover_quat=self.hover_quat,
+                      hover_omega=self.hover_omega, commands=self._commands, prev_pos=self._prev_pos,
+                      invalid=self._invalid, obs=self._obs, reward=self._reward,
+                      terminal_obs=self._terminal_obs, out_return=self._out_float[0],
+                      out_lap_time=self._out_float[1], terminated=self._flags[0],
+                      truncated=self._flags[1], done=self._flags[2], out_length=self._out_int[0],
+                      out_gates=self._out_int[1], out_laps=self._out_int[2],
+                      out_crash=self._out_int[3])
+        for name, arr in arrays.items():
+            if not (arr.flags.c_contiguous and arr.dtype.itemsize in (1, 8)):
+                raise SimulationError(f"env buffer {name} is not a contiguous array")
+            setattr(env, name, arr.ctypes.data)
+        self._keep = arrays  # the struct holds raw pointers: keep the arrays alive
+        return env
+
+    # ---- state -----------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Reset every env (episode counters restart at 0); returns observations (N, 16)."""
+        if seed is not None:
+            self.seed = int(seed)
+        self._env.seed = self.seed & 0xFFFFFFFFFFFFFFFF
+        self._reset_fn(self._env_ref)
+        return self._obs.copy()
+
+    def observe(self, idx=None) -> np.ndarray:
+        """Observations (N, 16) of the current states, or (M, 16) of envs idx."""
+        out = np.empty((self.n_envs, OBS_SIZE))
+        self._observe_fn(self._env_ref, out.ctypes.data)
+        return out if idx is None else out[idx]
+
+    # ---- step ------------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> StepOut:
+        """Advance all envs one control step with actions (N, n) in [-1, 1]."""
+        a = np.ascontiguousarray(actions, dtype=np.float64)
+        if a.shape != (self.n_envs, self.n_act):
+            raise SimulationError(f"actions must have shape ({self.n_envs}, {self.n_act}), "
+                                  f"got {a.shape}")
+        if self._step_fn(self._env_ref, a.ctypes.data):
+            idx = np.flatnonzero(self._flags[2])
+            ret, lap_time = self._out_float[:, idx]
+            length, gates, laps, crash = self._out_int[:, idx]
+            terminal = self._terminal_obs[idx]
+        else:
+            idx, terminal = self._no_idx, self._no_obs
+            ret = lap_time = self._no_float
+            length = gates = laps = crash = self._no_idx
+        return StepOut(self._obs, self._reward, self._flags[0], self._flags[1], idx, terminal,
+                       ret, length, gates, laps, lap_time, crash)
+
+
+for _name in ("states",) + _INT_STATE + _FLOAT_STATE:
+    setattr(CompiledRaceCore, _name, _state_view(_name))
+del _name
