@@ -239,7 +239,7 @@ static int hxe_finish_env(const hxe_env* e, long i)
         e->lap_start[i] = t;
     }
     const int finished = passed && !e->loop && tgt == G - 1;
-    const int64_t target = passed ? (tgt + 1) % G : tgt;
+    const int64_t target = (passed && !finished) ? (tgt + 1) % G : tgt;
     e->target[i] = target;
 
     const int finite = !e->invalid[i] && hxe_all_finite(x, e->nx);

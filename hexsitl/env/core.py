@@ -145,7 +145,7 @@ class NumpyRaceCore:
         self.laps += lap_done
         self.lap_start = np.where(lap_done, self.t, self.lap_start)
         finished = passed & (not self.track.loop) & (tgt == n_gates - 1)
-        self.target = np.where(passed, (tgt + 1) % n_gates, tgt)
+        self.target = np.where(passed & ~finished, (tgt + 1) % n_gates, tgt)
 
         finite = np.all(np.isfinite(self.states), axis=1) & ~self.sim.invalid
         oob = np.any(pos < self._lo, axis=1) | np.any(pos > self._hi, axis=1)

@@ -30,6 +30,8 @@ class TrainConfig:
         learning_rate, gamma, gae_lambda, clip_range, ent_coef, vf_coef, max_grad_norm: PPO.
         net_arch: hidden layers of the policy and value MLPs (the paper: 64-64-64 ReLU).
         log_std_init: initial log standard deviation of the Gaussian policy.
+        hover_bias: start the policy's mean action at the body's hover command (the action
+            layer's bias), so a fresh policy hovers instead of climbing at half throttle.
         normalize_obs: running observation normalisation (folded into ONNX exports).
         start_random: start randomisation; None = physics default (off paper, on realistic).
         threads: torch threads (set per training; evolution workers use 1).
@@ -54,6 +56,7 @@ class TrainConfig:
     max_grad_norm: float = 0.5
     net_arch: tuple[int, ...] = (64, 64, 64)
     log_std_init: float = 0.0
+    hover_bias: bool = False
     normalize_obs: bool = True
     start_random: bool | None = None
     threads: int = 1

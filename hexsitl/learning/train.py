@@ -50,6 +50,18 @@ def build_ppo(config: TrainConfig, venv):
                tensorboard_log=config.tensorboard)
 
 
+def _bias_to_hover(model, airframe) -> None:
+    """Set the action layer's bias to the hover command a* = 2 U* - 1 (no-op if infeasible)."""
+    import torch
+
+    from hexsitl.models.hover import hover
+
+    res = hover(airframe)
+    if res.feasible:
+        with torch.no_grad():
+            model.policy.action_net.bias.copy_(torch.as_tensor(2.0 * np.asarray(res.u) - 1.0))
+
+
 def _callback(config: TrainConfig, venv, progress):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -104,6 +116,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
                             gamma=config.gamma) if config.normalize_obs else raw
         venv.seed(config.seed)
         model = build_ppo(config, venv)
+        if config.hover_bias:
+            _bias_to_hover(model, airframe)
         budget = config.steps if config.steps is not None else 10**12
         t0 = time.time()
         model.learn(total_timesteps=budget, callback=[_callback(config, raw, progress), *callbacks])

@@ -1,0 +1,27 @@
+"""`hexsitl report`: figures and one self-contained HTML page for one or more evolution runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.command()
+@click.argument("runs", nargs=-1, required=True, metavar="RUN [RUN ...]",
+                type=click.Path(file_okay=False, exists=True, path_type=Path))
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for index.html, the PNG figures and report.json (existing report files are replaced).")
+@click.option("--dpi", type=click.IntRange(30, 600), default=100, show_default=True, help="PNG resolution.")
+@click.option("--window", type=click.IntRange(1), help="Smoothing window of the reward curves in episodes "
+              "(default: each run's dynamics_window, capped at a tenth of the episodes).")
+def report(runs, out, dpi, window):
+    """Report evolution runs: fitness, diversity and learning dynamics over generations (bands
+    across runs of a track), the best bodies, and reward curves of best body vs baseline.
+
+    Runs may still be going; the report shows what is recorded.
+    """
+    from hexsitl.reports.report import write_report
+
+    files = write_report(runs, out, dpi=dpi, window=window)
+    click.echo(f"wrote {files.html} ({len(files.figures)} figures, {files.data.name})")

@@ -1,0 +1,175 @@
+"""`hexsitl report`: PNG figures, report.json and one self-contained HTML page for one or more evolution runs.
+
+Runs are grouped by track; each group gets its fitness/diversity and learning-dynamics
+figures (bands across runs when the group has several runs, else across the population's
+bodies), and every run its best body (views, genome, hover solution) and the reward curves of
+that body against the standard hexacopter.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from hexsitl.evolution.task import to_jsonable
+from hexsitl.reports import curves as C
+from hexsitl.reports import data as D
+from hexsitl.reports import figures as F
+from hexsitl.reports.html import Image, Page, Pre, Table, Text, write_page
+
+HTML_NAME = "index.html"
+DATA_NAME = "report.json"
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """What `write_report` wrote: the page, the PNG figures (in the order written) and the data file."""
+
+    html: Path
+    figures: tuple[Path, ...]
+    data: Path
+
+
+def slug(text: str) -> str:
+    """A file-name-safe version of a run or track name."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "-", str(text)).strip("-.")
+    return s or "x"
+
+
+def _mean(values):
+    return sum(values) / len(values) if values else None
+
+
+def _run_row(run: D.RunData) -> tuple:
+    best = D.best_body(run)
+    seconds = sum(t.seconds or 0.0 for t in run.trainings.values())
+    return (run.name, run.config.track, run.status, f"{max(0, len(run.generations) - 1)}/{run.config.generations}",
+            len(run.trainings), None if best is None else best.individual,
+            None if best is None else best.fitness,
+            None if best is None else _mean(best.baseline_fitness),
+            None if best is None else _mean(best.fresh_fitness),
+            None if best is None else _mean(best.fresh_baseline_fitness), seconds / 3600.0)
+
+
+_RUN_HEADER = ("run", "track", "status", "generations", "trainings", "best body", "best fitness",
+               "baseline fitness", "best, fresh seeds (mean)", "baseline, fresh seeds (mean)",
+               "training time [CPU-slot h]")
+
+
+def _hover_table(h: dict) -> Table:
+    att = h.get("attitude", {}).get("euler_deg", [None] * 3)
+    margin = h.get("margin", {})
+    rows = (("feasible", h.get("feasible")), ("mode", h.get("mode")),
+            ("thrust-to-weight (torque-balanced)", h.get("thrust_to_weight")),
+            ("hover command u", ", ".join(f"{v:.3f}" for v in h.get("u", []))),
+            ("hover attitude roll, pitch, yaw [deg]", ", ".join("-" if v is None else f"{v:.1f}" for v in att)),
+            ("force direction (body FRD)", ", ".join(f"{v:+.3f}" for v in h.get("force_direction", []))),
+            ("moment margin roll/pitch/yaw [N m]", ", ".join(f"{margin.get(k, float('nan')):.4g}"
+                                                            for k in ("roll", "pitch", "yaw"))),
+            ("input cost u.u", h.get("input_cost")))
+    return Table(("hover solution", "value"), rows, text_columns=(0, 1))
+
+
+def _figure(fig, path: Path, dpi: int, written: list) -> bytes:
+    png = F.png_bytes(fig, dpi)
+    path.write_bytes(png)
+    written.append(path)
+    return png
+
+
+def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None) -> ReportFiles:
+    """Write the report of the given runs into `out_dir` (created; existing report files replaced).
+
+    Args:
+        run_dirs: evolution run folders (RUN with RUN/run.sqlite).
+        dpi: resolution of the PNG figures.
+        window: smoothing window of the reward curves (default: each run's dynamics_window).
+    """
+    from hexsitl import __version__
+
+    runs = D.load_runs(run_dirs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    blob: dict = {"format": "hexsitl-report", "hexsitl_version": __version__, "runs": [], "tracks": {}}
+    page = Page("hexsitl evolution report")
+    page.intro.append(Text(f"{len(runs)} run(s): " + ", ".join(f"{r.name} ({r.path})" for r in runs)))
+    page.intro.append(Text("Bands are 95 % t-intervals of the mean. Fitness is gates passed in the 12 s "
+                           "evaluation flight.", note=True))
+    page.section("Runs").add(Table(_RUN_HEADER, tuple(_run_row(r) for r in runs)))
+
+    for track, group in D.group_by_track(runs).items():
+        sec = page.section(f"Track {track}")
+        fitness, diversity = D.fitness_series(group), D.diversity_series(group)
+        across = D.Across.RUNS if len(group) > 1 else D.Across.INDIVIDUALS
+        dynamics = {m: D.dynamics_series(group, m, across) for m in D.DYNAMICS_METRICS}
+        blob["tracks"][track] = {"runs": [r.name for r in group],
+                                 "fitness": {k: v.to_dict() for k, v in fitness.items()},
+                                 "diversity": diversity.to_dict(),
+                                 "dynamics": {k: v.to_dict() for k, v in dynamics.items()}}
+        if not any(r.generations for r in group):
+            sec.add(Text("No generation has closed yet.", note=True))
+            continue
+        name = slug(track)
+        png = _figure(F.fitness_figure(fitness, diversity, f"{track}: {len(group)} run(s)"),
+                      out / f"fitness_{name}.png", dpi, written)
+        sec.add(Image(png, f"Mean and max fitness and diversity of the population after each generation "
+                           f"({len(group)} run(s); band across runs).", "fitness and diversity"))
+        png = _figure(F.dynamics_figure(dynamics, f"{track}: learning dynamics of the population"),
+                      out / f"dynamics_{name}.png", dpi, written)
+        sec.add(Image(png, "Learning-dynamics metrics of the population's trainings after each generation; "
+                           f"band across {across.value}" + (" (a single run: its bodies)" if len(group) == 1
+                                                            else " (each run: mean over its population)") + ".",
+                      "learning dynamics"))
+
+    best_sec = page.section("Best bodies")
+    curve_sec = page.section("Episodic reward: best body vs baseline")
+    for i, run in enumerate(runs):
+        best = D.best_body(run)
+        record = {"name": run.name, "path": str(run.path), "status": run.status,
+                  "config": run.config.to_dict(), "summary": dict(zip(_RUN_HEADER, _run_row(run)))}
+        blob["runs"].append(record)
+        if best is None:
+            best_sec.add(Text(f"{run.name}: no generation closed yet, so no best body.", note=True))
+            continue
+        airframe = best.airframe()
+        hover = D.hover_summary(airframe, run.config.hover_mode)
+        record["best"] = {"individual": best.individual, "generation": best.generation,
+                          "genome": best.genome.tolist(), "fitness": best.fitness,
+                          "fresh_fitness": list(best.fresh_fitness), "hover": hover,
+                          "stored_hover": best.hover}
+        tag = f"{i}_{slug(run.name)}"
+        title = f"{run.name}: individual {best.individual} (generation {best.generation}), {best.fitness:g} gates"
+        png = _figure(F.body_figure(airframe, title), out / f"best_{tag}.png", dpi, written)
+        best_sec.add(Text(f"{title}; mass {airframe.mass:.3f} kg, {airframe.n_rotors} rotors, "
+                          f"{airframe.propeller.name} propellers."),
+                     Image(png, "Top and isometric views (red cw, blue ccw, green thrust axes).", "best body"),
+                     Table(("arm", "l [mm]", "psi_a [deg]", "theta_a [deg]", "psi_m [deg]", "theta_m [deg]",
+                            "spin"), tuple(tuple(r.values()) for r in D.genome_table(best.genome)),
+                           "genome", text_columns=(6,)),
+                     _hover_table(hover))
+        curves = C.reward_curves(run, window)
+        record["reward_curves"] = {
+            g.label: {"keys": [c.key for c in g.curves], "windows": [c.window for c in g.curves],
+                      "grid": g.grid.tolist(), "band": g.band.to_dict()} for g in (curves.best, curves.baseline)}
+        if not curves.best.curves and not curves.baseline.curves:
+            curve_sec.add(Text(f"{run.name}: no recorded learning curves.", note=True))
+            continue
+        png = _figure(F.reward_figure(curves, f"{run.name}: best body vs baseline"),
+                      out / f"rewards_{tag}.png", dpi, written)
+        curve_sec.add(Image(png, f"{run.name}: episode returns during training of the best body "
+                                 f"({len(curves.best.curves)} training(s): its own and fresh seeds) and of the "
+                                 f"baseline ({len(curves.baseline.curves)}), same budget.", "reward curves"))
+
+    conf = page.section("Configurations")
+    for run in runs:
+        conf.add(Text(f"{run.name} ({run.path / 'config.toml'})"), Pre(run.config.to_toml()))
+    html_path = write_page(page, out / HTML_NAME)
+    data_path = out / DATA_NAME
+    data_path.write_text(json.dumps(to_jsonable(blob), indent=2, allow_nan=False) + "\n")
+    return ReportFiles(html_path, tuple(written), data_path)
+
+
+__all__ = ["DATA_NAME", "HTML_NAME", "ReportFiles", "slug", "write_report"]
