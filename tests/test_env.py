@@ -301,7 +301,8 @@ def test_random_starts_differ_are_in_range_and_reproducible(hexa, backend):
     s = StartConfig()
     gates = track.gate_positions
     for x, tgt in zip(flat, targets.reshape(-1)):
-        centres = [gates[(tgt - 1) % 4]] + ([track.start_position] if tgt == 0 else [])
+        before = gates[tgt] - s.gate_offset * track.gate_normals[tgt]  # 1 m before the target gate
+        centres = [before] + ([track.start_position] if tgt == 0 else [])
         assert any(np.all(np.abs(x[0:3] - c) <= s.position) for c in centres)
         assert np.all(np.abs(x[3:6]) <= s.velocity) and np.all(np.abs(x[10:13]) <= s.rates)
         assert np.linalg.norm(x[6:10]) == pytest.approx(1.0, abs=1e-12)
@@ -322,13 +323,15 @@ def test_random_starts_differ_are_in_range_and_reproducible(hexa, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_random_start_at_every_gate_when_forced(hexa, backend):
-    """random_gate = 1: every start sits at some gate k (within the position range), aimed at k + 1."""
+    """random_gate = 1: every start sits 1 m before some gate k (within the position range), aimed at k."""
     config = EnvConfig(physics="paper", start=StartConfig(enabled=True, random_gate=1.0))
     track = Track.load("circle")
     states, targets = _episode_starts(make_core(hexa, track, config, n_envs=16, seed=5, backend=backend), 2)
     for x, tgt in zip(states.reshape(-1, 12), targets.reshape(-1)):
-        k = (tgt - 1) % 4
-        assert np.all(np.abs(x[0:3] - track.gate_positions[k]) <= StartConfig().position)
+        k = tgt
+        before = track.gate_positions[k] - track.gate_normals[k]
+        assert np.all(np.abs(x[0:3] - before) <= StartConfig().position)
         yaw_offset = (x[8] - track.gate_yaws[k] + PI) % (2 * PI) - PI
-        assert abs(yaw_offset) <= StartConfig().attitude[2] and np.all(np.abs(x[6:8]) <= 0.2)
+        assert abs(yaw_offset) <= StartConfig().attitude[2]
+        assert np.all(np.abs(x[6:8]) <= StartConfig().attitude[0])
     assert len(set(targets.reshape(-1).tolist())) > 1

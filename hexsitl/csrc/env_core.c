@@ -50,7 +50,7 @@ typedef struct {
     /* draw indices of the counter RNG (hexsitl/env/starts.py D_*) */
     int64_t draw_gate, draw_gate_pick, draw_pos, draw_vel, draw_att, draw_rates;
     uint64_t seed;
-    double dt, crash_reward, rate_penalty, random_gate, start_yaw;
+    double dt, crash_reward, rate_penalty, random_gate, start_yaw, start_offset;
     double start_pos[3], lo[3], hi[3];
     double pos_w[3], vel_w[3], att_w[3], rate_w[3];
     /* track tables: gate_pos/gate_normal (G, 3); gate_yaw/cos/sin/half (G,); gate_next (G, 4) =
@@ -166,13 +166,13 @@ static void hxe_start_env(const hxe_env* e, long i)
 #define HXE_U(k) hxe_uniform(seed, env, ep, (uint64_t)(k))
 #define HXE_SYM(k, width) ((2.0 * HXE_U(k) - 1.0) * (width))
         const int at_gate = HXE_U(e->draw_gate) < e->random_gate;
-        const int64_t choices = e->loop ? G : G - 1;
-        int64_t k = (int64_t)(HXE_U(e->draw_gate_pick) * (double)choices);
-        if (k > choices - 1) k = choices - 1;
-        if (at_gate) {
-            for (int a = 0; a < 3; ++a) pos[a] = e->gate_pos[3 * k + a];
+        int64_t k = (int64_t)(HXE_U(e->draw_gate_pick) * (double)G);
+        if (k > G - 1) k = G - 1;
+        if (at_gate) { /* start_offset before gate k, against its normal, aimed at it */
+            for (int a = 0; a < 3; ++a)
+                pos[a] = e->gate_pos[3 * k + a] - e->start_offset * e->gate_normal[3 * k + a];
             yaw = e->gate_yaw[k];
-            target = (k + 1) % G;
+            target = k;
         }
         for (int a = 0; a < 3; ++a) {
             pos[a] = pos[a] + HXE_SYM(e->draw_pos + a, e->pos_w[a]);

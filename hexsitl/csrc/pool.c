@@ -4,8 +4,8 @@
  * OpenMP's static schedule ends each step at a barrier that waits for every thread to arrive:
  * on a machine whose cores are busy with other processes, a descheduled worker then stalls the
  * step for a whole scheduler time slice (a 40x slowdown was measured on 2 shared cores). Here a
- * step is a job of `chunks` pieces that the caller and the workers claim one at a time with a
- * compare-and-swap on (generation, next chunk); the caller waits only for chunks that were
+ * step is a job of `chunks` pieces that the caller and the workers claim a few at a time with
+ * a compare-and-swap on (generation, next chunk); the caller waits only for chunks that were
  * claimed, so a worker that never got a core costs nothing, and a worker that wakes late finds
  * the generation moved on and claims nothing. Workers spin briefly between jobs, then sleep on
  * a condition variable. After fork() the child sees a different pid and starts its own workers.
@@ -35,6 +35,7 @@ static struct {
     HX_NAME(chunk_fn) fn;
     const void* job;
     long chunks;
+    long block;                  /* chunks taken per claim */
     int helpers;                 /* workers allowed to take part */
 } HX_NAME(pool) = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER};
 
@@ -65,12 +66,15 @@ static long HX_NAME(claim)(unsigned long gen)
         const HX_NAME(chunk_fn) fn = __atomic_load_n(&HX_POOL.fn, __ATOMIC_RELAXED);
         const void* job = __atomic_load_n(&HX_POOL.job, __ATOMIC_RELAXED);
         const long chunks = __atomic_load_n(&HX_POOL.chunks, __ATOMIC_RELAXED);
-        if (HX_IDX(t) >= chunks) break;
+        const long block = __atomic_load_n(&HX_POOL.block, __ATOMIC_RELAXED);
+        const long first = HX_IDX(t);
+        if (first >= chunks) break;
         /* success means the generation was still `gen`, so fn, job, chunks belong to it */
-        if (atomic_compare_exchange_weak(&HX_POOL.ticket, &t, t + 1)) {
-            fn(job, HX_IDX(t));
-            atomic_fetch_add(&HX_POOL.done, 1);
-            ++ran;
+        if (atomic_compare_exchange_weak(&HX_POOL.ticket, &t, t + (unsigned long)block)) {
+            const long last = first + block < chunks ? first + block : chunks;
+            for (long c = first; c < last; ++c) fn(job, c);
+            atomic_fetch_add(&HX_POOL.done, last - first);
+            ran += last - first;
             t = atomic_load(&HX_POOL.ticket);
         }
     }
@@ -140,6 +144,9 @@ static void HX_NAME(parallel)(HX_NAME(chunk_fn) fn, const void* job, long chunks
     __atomic_store_n(&HX_POOL.fn, fn, __ATOMIC_RELAXED);
     __atomic_store_n(&HX_POOL.job, job, __ATOMIC_RELAXED);
     __atomic_store_n(&HX_POOL.chunks, chunks, __ATOMIC_RELAXED);
+    /* about 8 claims per thread: few atomic operations, small imbalance at the end */
+    const long block = chunks / (8L * threads);
+    __atomic_store_n(&HX_POOL.block, block > 0 ? block : 1, __ATOMIC_RELAXED);
     __atomic_store_n(&HX_POOL.helpers, helpers < threads - 1 ? helpers : threads - 1, __ATOMIC_RELAXED);
     atomic_store(&HX_POOL.done, 0);
     atomic_store(&HX_POOL.joined, 0);

@@ -55,7 +55,7 @@ class _Env(ctypes.Structure):
                              "reason_finished", "draw_gate", "draw_gate_pick", "draw_pos",
                              "draw_vel", "draw_att", "draw_rates")]
         + [("seed", ctypes.c_uint64)]
-        + [(k, _D) for k in ("dt", "crash_reward", "rate_penalty", "random_gate", "start_yaw")]
+        + [(k, _D) for k in ("dt", "crash_reward", "rate_penalty", "random_gate", "start_yaw", "start_offset")]
         + [(k, _D3) for k in ("start_pos", "lo", "hi", "pos_w", "vel_w", "att_w", "rate_w")]
         + [(k, _P) for k in ("gate_pos", "gate_yaw", "gate_cos", "gate_sin", "gate_normal",
                              "gate_half", "gate_next", "params", "hover_quat", "hover_omega",
@@ -229,6 +229,7 @@ class CompiledRaceCore:
 
     def _describe(self, physics_address: int) -> _Env:
         cfg, tr, s = self.config, self.track, self.config.start
+        lo, hi = cfg.bounds(tr)
         for name in ("position", "velocity", "attitude", "rates"):
             if len(getattr(s, name)) != 3:
                 raise ConfigError(f"start.{name} needs 3 half-widths, got {getattr(s, name)!r}")
@@ -244,8 +245,9 @@ class CompiledRaceCore:
                    draw_rates=starts.D_RATES,
                    dt=self.dt, crash_reward=cfg.crash_reward, rate_penalty=cfg.rate_penalty,
                    random_gate=s.random_gate, start_yaw=float(tr.start_yaw),
+                   start_offset=float(s.gate_offset),
                    start_pos=_D3(*map(float, tr.start_position)),
-                   lo=_D3(*map(float, tr.bounds_min)), hi=_D3(*map(float, tr.bounds_max)),
+                   lo=_D3(*map(float, lo)), hi=_D3(*map(float, hi)),
                    pos_w=_D3(*s.position), vel_w=_D3(*s.velocity), att_w=_D3(*s.attitude),
                    rate_w=_D3(*s.rates), physics=physics_address)
         arrays = dict(self._tables, **self._state, params=self._packed, hover_quat=self.hover_quat,

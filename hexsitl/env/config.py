@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, replace
 from enum import IntEnum
 
@@ -29,16 +30,20 @@ class StartConfig:
         velocity: (m/s) per axis.
         attitude: (rad) roll, pitch, yaw perturbation.
         rates: (rad/s) per axis.
-        random_gate: probability of starting at a random gate k (at the gate before it, aimed
-            at k) instead of the track start.
+        random_gate: probability of starting before a random gate k (aimed at it) instead of
+            at the track start; the paper's public code trained with 1.0.
+        gate_offset: (m) distance before gate k, against its normal, of such a start.
+    Defaults follow the public code's training starts (v +-0.5 m/s, roll/pitch +-20 deg, yaw
+    +-180 deg, rates +-0.1 rad/s, 1 m before a random gate) plus 0.2 m of position noise.
     """
 
     enabled: bool | None = None
-    position: tuple[float, float, float] = (0.5, 0.5, 0.3)
-    velocity: tuple[float, float, float] = (0.5, 0.5, 0.3)
-    attitude: tuple[float, float, float] = (0.2, 0.2, 0.4)
-    rates: tuple[float, float, float] = (0.3, 0.3, 0.3)
-    random_gate: float = 0.5
+    position: tuple[float, float, float] = (0.2, 0.2, 0.2)
+    velocity: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    attitude: tuple[float, float, float] = (math.pi / 9, math.pi / 9, math.pi)
+    rates: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    random_gate: float = 1.0
+    gate_offset: float = 1.0
 
     def active(self, physics: Physics) -> bool:
         if self.enabled is None:
@@ -58,6 +63,9 @@ class EnvConfig:
         start: start randomisation.
         hover_start: realistic physics only: rotors start at the hover command's speed and the
             body at its hover attitude, so it does not drop while the rotors spin up.
+        bounds_margin: (m) x, y, z widening of the track's out-of-bounds box (training room for
+            exploration; evaluation uses the track's own bounds). Downwards the box never goes
+            below the ground (z = 0) unless the track's own box does.
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -66,12 +74,25 @@ class EnvConfig:
     rate_penalty: float = 0.001
     start: StartConfig = field(default_factory=StartConfig)
     hover_start: bool = True
+    bounds_margin: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
+        object.__setattr__(self, "bounds_margin", tuple(float(v) for v in self.bounds_margin))
+        if len(self.bounds_margin) != 3 or min(self.bounds_margin) < 0:
+            raise ConfigError("bounds_margin needs three non-negative widths (m)")
         if isinstance(self.physics, (str, Physics)):
             object.__setattr__(self, "physics", PhysicsConfig(Physics.parse(self.physics)))
         if self.episode_steps < 1:
             raise ConfigError("episode_steps must be at least 1")
+
+    def bounds(self, track):
+        """The out-of-bounds box (lo (3,), hi (3,)) of `track` under this config."""
+        import numpy as np
+
+        lo = np.asarray(track.bounds_min, float) - self.bounds_margin
+        hi = np.asarray(track.bounds_max, float) + self.bounds_margin
+        hi[2] = min(hi[2], max(float(track.bounds_max[2]), 0.0))
+        return lo, hi
 
     @property
     def randomise(self) -> bool:
@@ -91,4 +112,6 @@ class EnvConfig:
         phys = dict(d.pop("physics"))
         phys["drag"] = tuple(phys.get("drag", (4.85e-5, 7.28e-5)))
         start = {k: tuple(v) if isinstance(v, list) else v for k, v in d.pop("start").items()}
+        if "bounds_margin" in d:
+            d["bounds_margin"] = tuple(d["bounds_margin"])
         return cls(physics=PhysicsConfig(**phys), start=StartConfig(**start), **d)

@@ -80,7 +80,7 @@ class NumpyRaceCore:
         self._yaws = track.gate_yaws
         self._normals = track.gate_normals
         self._half = track.gate_sizes / 2
-        self._lo, self._hi = np.asarray(track.bounds_min, float), np.asarray(track.bounds_max, float)
+        self._lo, self._hi = config.bounds(track)
         self.seed = int(seed)
         self.reset(seed)
 

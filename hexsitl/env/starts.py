@@ -54,12 +54,11 @@ def start_states(config: EnvConfig, track, env_ids, episodes, seed: int, hover_q
         sym = lambda k, width: (2 * u(k) - 1) * width  # noqa: E731
         at_gate = u(D_GATE) < s.random_gate
         n_gates = track.gate_positions.shape[0]
-        n_choices = n_gates if track.loop else n_gates - 1
-        k = np.minimum((u(D_GATE_PICK) * n_choices).astype(np.int64), n_choices - 1)
-        prev = k  # start at gate k, target k + 1
-        pos = np.where(at_gate[:, None], track.gate_positions[prev], pos)
-        yaw = np.where(at_gate, track.gate_yaws[prev], yaw)
-        target = np.where(at_gate, (k + 1) % n_gates, 0)
+        k = np.minimum((u(D_GATE_PICK) * n_gates).astype(np.int64), n_gates - 1)
+        before = track.gate_positions[k] - s.gate_offset * track.gate_normals[k]  # aimed at gate k
+        pos = np.where(at_gate[:, None], before, pos)
+        yaw = np.where(at_gate, track.gate_yaws[k], yaw)
+        target = np.where(at_gate, k, 0)
         pos = pos + np.stack([sym(D_POS + i, s.position[i]) for i in range(3)], 1)
         vel = np.stack([sym(D_VEL + i, s.velocity[i]) for i in range(3)], 1)
         att = np.stack([sym(D_ATT + i, s.attitude[i]) for i in range(3)], 1)

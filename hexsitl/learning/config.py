@@ -33,7 +33,10 @@ class TrainConfig:
         hover_bias: start the policy's mean action at the body's hover command (the action
             layer's bias), so a fresh policy hovers instead of climbing at half throttle.
         normalize_obs: running observation normalisation (folded into ONNX exports).
-        start_random: start randomisation; None = physics default (off paper, on realistic).
+        start_random: start randomisation during training (before random gates, as the public
+            code trained); None = the env's physics default (off paper, on realistic).
+        bounds_margin: (m) x, y, z widening of the out-of-bounds box during training only (the
+            room the public code's current tracks give); evaluation uses the track's bounds.
         threads: torch threads (set per training; evolution workers use 1).
         tensorboard: a TensorBoard log folder, or None.
         backend: env core, "auto" | "compiled" | "numpy".
@@ -58,13 +61,15 @@ class TrainConfig:
     log_std_init: float = 0.0
     hover_bias: bool = False
     normalize_obs: bool = True
-    start_random: bool | None = None
+    start_random: bool | None = True
+    bounds_margin: tuple[float, float, float] = (2.0, 2.0, 4.5)
     threads: int = 1
     tensorboard: str | None = None
     backend: str = "auto"
 
     def __post_init__(self):
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
+        object.__setattr__(self, "bounds_margin", tuple(float(v) for v in self.bounds_margin))
         if self.steps is None and self.minutes is None:
             raise ConfigError("give a step budget (steps) or a wall-clock budget (minutes)")
         if self.steps is not None and self.steps < 1:
@@ -84,6 +89,7 @@ class TrainConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["net_arch"] = list(self.net_arch)
+        d["bounds_margin"] = list(self.bounds_margin)
         return d
 
     @classmethod

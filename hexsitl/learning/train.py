@@ -31,7 +31,8 @@ class TrainResult:
 
 def env_config_for(config: TrainConfig) -> EnvConfig:
     """The EnvConfig a training config implies."""
-    return EnvConfig(physics=PhysicsConfig(config.physics), start=StartConfig(enabled=config.start_random))
+    return EnvConfig(physics=PhysicsConfig(config.physics), start=StartConfig(enabled=config.start_random),
+                     bounds_margin=config.bounds_margin)
 
 
 def build_ppo(config: TrainConfig, venv):
