@@ -43,13 +43,19 @@ def checkpoint_callback(airframe, track, physics: str, every_seconds: float, rec
             self.paused = 0.0
             self.next = every_seconds
 
+        def _record(self, elapsed):
+            t = time.time()
+            out, _, _ = rollout(LivePolicy(self.model, self.training_env), airframe, track, env_config)
+            records.append((elapsed, int(self.num_timesteps), int(out.ep_gates[0])))
+            self.paused += time.time() - t
+
+        def _on_training_end(self):
+            self._record(time.time() - self.t0 - self.paused)
+
         def _on_rollout_end(self):
             elapsed = time.time() - self.t0 - self.paused
             if elapsed >= self.next:
-                t = time.time()
-                out, _, _ = rollout(LivePolicy(self.model, self.training_env), airframe, track, env_config)
-                records.append((elapsed, int(self.num_timesteps), int(out.ep_gates[0])))
-                self.paused += time.time() - t
+                self._record(elapsed)
                 self.next += every_seconds
 
         def _on_step(self):
