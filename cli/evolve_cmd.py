@@ -54,7 +54,7 @@ def _build_config(preset, config_file, options: dict, sets: dict):
     return base.replace(**sets, **overrides)
 
 
-class _Display:
+class EvolutionDisplay:
     """A rich progress bar over the run's trainings: generation, best and mean fitness, ETA."""
 
     def __init__(self, enabled: bool):
@@ -136,7 +136,7 @@ def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics,
         config = _build_config(preset, config_file, options, _parse_set(sets))
         start_run(out, config).close()
         run_dir = out
-    display = _Display(not quiet)
+    display = EvolutionDisplay(not quiet)
     try:
         run(run_dir, execution, display)
     except KeyboardInterrupt:
