@@ -21,7 +21,7 @@ def run(model, track, physics, seed, minutes, every, threads, overrides):
     from hexsitl.learning import TrainConfig, train
     from hexsitl.learning.checkpoints import checkpoint_callback
 
-    cfg = TrainConfig(steps=10**10, seed=seed, physics=physics, threads=threads, **overrides)
+    cfg = TrainConfig(steps=None, minutes=minutes, seed=seed, physics=physics, threads=threads, **overrides)
     records: list = []
     with tempfile.TemporaryDirectory() as d:
         from hexsitl.env.factory import resolve_inputs

@@ -10,7 +10,7 @@ from hexsitl.evolution.config import Backend, EvolutionConfig, ExecutionConfig, 
 
 def test_presets():
     quick, paper = PRESETS["quick"], PRESETS["paper"]
-    assert (quick.mu, quick.lambda_, quick.generations) == (4, 4, 3)
+    assert (quick.mu, quick.lambda_, quick.generations, quick.physics) == (4, 4, 2, "paper")
     assert (paper.mu, paper.lambda_, paper.generations, paper.steps) == (24, 24, 40, 250_000_000)
     for cfg in (quick, paper):
         assert cfg.tournament_size == 3 and cfg.mutation_sigma == 0.05 and cfg.fresh_seeds == 3

@@ -96,11 +96,12 @@ class EvolutionConfig:
     #: offspring per generation (paper 24); "lambda" in files and on the command line
     lambda_: int = 4
     #: generations after the initial population (paper 40)
-    generations: int = 3
-    #: environment steps of PPO per training (paper 2.5e8)
-    steps: int = 1_000_000
-    #: physics of the training environment: "realistic" or "paper"
-    physics: str = "realistic"
+    generations: int = 2
+    #: environment steps of PPO per training (paper 2.5e8); 3.5 M is about a minute on one core,
+    #: where the hexacopter on circle typically passes 40-58 gates (docs/learning.md)
+    steps: int = 3_500_000
+    #: physics of the training environment: "paper" (the paper's model, fast) or "realistic"
+    physics: str = "paper"
     #: torch/simulator threads of every training; fixed so results do not depend on workers
     threads: int = 1
     #: run seed; every random draw derives from it plus a key (see hexsitl.evolution.seeds)
@@ -260,8 +261,8 @@ def _key(name: str) -> str:
     return "lambda" if name == "lambda_" else name
 
 
-#: the presets; quick must finish on a 2-core machine in about 15 minutes for one track
-#: (its step budget is a placeholder until the training speed is measured)
+#: the presets; quick finishes on a 2-core machine in about 12 minutes for one track
+#: (19 trainings of 3.5 M steps, two at a time)
 PRESETS: dict[str, EvolutionConfig] = {
     "quick": EvolutionConfig(preset="quick"),
     "paper": EvolutionConfig(preset="paper", mu=24, lambda_=24, generations=40,

@@ -28,6 +28,8 @@ class TrainConfig:
         batch_size: PPO minibatch size.
         n_epochs: passes over each rollout.
         learning_rate, gamma, gae_lambda, clip_range, ent_coef, vf_coef, max_grad_norm: PPO.
+        final_learning_rate: the learning rate decays linearly to this over the budget (steps,
+            or wall-clock for a minutes budget); None keeps it constant.
         net_arch: hidden layers of the policy and value MLPs (the paper: 64-64-64 ReLU).
         log_std_init: initial log standard deviation of the Gaussian policy.
         hover_bias: start the policy's mean action at the body's hover command (the action
@@ -51,6 +53,7 @@ class TrainConfig:
     batch_size: int = 8192
     n_epochs: int = 5
     learning_rate: float = 1e-3
+    final_learning_rate: float | None = 1e-4
     gamma: float = 0.999
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -115,7 +118,7 @@ class TrainConfig:
             d = tomllib.loads(path.read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise FileFormatError(path, None, f"cannot read training config ({exc})") from None
-        for key in ("steps", "minutes", "start_random", "tensorboard"):
+        for key in ("steps", "minutes", "start_random", "tensorboard", "final_learning_rate"):
             d.setdefault(key, None)
         try:
             return cls.from_dict(d)

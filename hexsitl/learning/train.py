@@ -35,6 +35,22 @@ def env_config_for(config: TrainConfig) -> EnvConfig:
                      bounds_margin=config.bounds_margin)
 
 
+class LinearSchedule:
+    """Learning rate decaying linearly from `start` to `end` over the budget.
+
+    With a step budget SB3's progress (1 -> 0) drives it; with a wall-clock budget the elapsed
+    fraction of `seconds` does (clock started at construction). Plain data, so it pickles.
+    """
+
+    def __init__(self, start: float, end: float, seconds: float | None = None):
+        self.start, self.end, self.seconds, self.t0 = start, end, seconds, time.time()
+
+    def __call__(self, progress_remaining: float) -> float:
+        if self.seconds is not None:
+            progress_remaining = max(0.0, 1.0 - (time.time() - self.t0) / self.seconds)
+        return self.end + (self.start - self.end) * progress_remaining
+
+
 def build_ppo(config: TrainConfig, venv):
     """The SB3 PPO object for `config` (policy and value MLPs, ReLU, CPU)."""
     import torch
@@ -43,7 +59,11 @@ def build_ppo(config: TrainConfig, venv):
     arch = list(config.net_arch)
     policy_kwargs = dict(net_arch=dict(pi=arch, vf=arch), activation_fn=torch.nn.ReLU,
                          log_std_init=config.log_std_init)
-    return PPO("MlpPolicy", venv, learning_rate=config.learning_rate, n_steps=config.n_steps,
+    lr = config.learning_rate
+    if config.final_learning_rate is not None:
+        seconds = None if config.steps is not None else 60.0 * config.minutes
+        lr = LinearSchedule(config.learning_rate, config.final_learning_rate, seconds)
+    return PPO("MlpPolicy", venv, learning_rate=lr, n_steps=config.n_steps,
                batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
                gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
                vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm,
