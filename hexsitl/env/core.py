@@ -99,6 +99,7 @@ class NumpyRaceCore:
         self.lap_start = np.zeros(n, dtype=np.int64)
         self.laps = np.zeros(n, dtype=np.int64)
         self.lap_time_sum = np.zeros(n)
+        self.d_prev = np.zeros(n)
         self._start(np.arange(n))
         return self.observe()
 
@@ -109,7 +110,6 @@ class NumpyRaceCore:
         self.target[idx] = target
         for arr in (self.t, self.gates, self.ep_return, self.lap_start, self.laps, self.lap_time_sum):
             arr[idx] = 0
-        self.d_prev = getattr(self, "d_prev", np.zeros(self.n_envs))
         self.d_prev[idx] = np.linalg.norm(x[:, 0:3] - self._gates[target], axis=1)
 
     def observe(self, idx=None) -> np.ndarray:
