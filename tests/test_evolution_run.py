@@ -120,8 +120,11 @@ def test_same_seed_gives_equal_summaries_and_another_seed_does_not(tmp_path, ref
 def _cli_process(args, **env):
     environment = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
                    **env}
+    # SIGINT back to its default: a shell that starts CI in the background ignores it, and a
+    # process that inherits an ignored SIGINT never sees Ctrl-C
     return subprocess.Popen([sys.executable, "-m", "hexsitl", *map(str, args)], env=environment,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _wait_for_trainings(run, count, proc, timeout=60.0):

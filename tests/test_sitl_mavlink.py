@@ -70,14 +70,12 @@ def test_pymavlink_flow(tmp_path):
         alt = takeoff(gcs, 2.0)
         assert alt == pytest.approx(2.0, abs=0.2)
 
+        gcs.reached.clear()
         assert gcs.set_mode(MISSION) == 0
-        reached = []
         end = time.monotonic() + 30
-        while len(reached) < 4 and time.monotonic() < end:
-            msg = gcs.recv("MISSION_ITEM_REACHED", 2.0)
-            if msg is not None:
-                reached.append(msg.seq)
-        assert reached[:4] == [0, 1, 2, 3]
+        while len(gcs.reached) < 4 and time.monotonic() < end:
+            gcs.recv("MISSION_ITEM_REACHED", 2.0)
+        assert gcs.reached[:4] == [0, 1, 2, 3]
         cur = gcs.recv("MISSION_CURRENT", 3.0)
         assert cur is not None and cur.total == 4
 
