@@ -196,6 +196,19 @@ def test_non_finite_action_or_state_ends_the_episode(hexa, physics, backend):
     np.testing.assert_array_equal(core.episode, [1, 1, 1, 0])
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_diverging_but_finite_state_ends_the_episode(hexa, backend):
+    """|state| beyond 1e6 (an explicit-Euler body spinning up without bound) is a crash too."""
+    config = EnvConfig(physics="paper", start=StartConfig(enabled=False))
+    core = make_core(hexa, "circle", config, n_envs=3, backend=backend)
+    core.states[0, 9] = 2e6   # roll rate, rad/s
+    core.states[1, 8] = 5e5   # yaw wound up, still below the limit
+    out = core.step(hover_action(hexa, 3))
+    np.testing.assert_array_equal(out.terminated, [True, False, False])
+    assert out.reward[0] == -10.0 and out.ep_crash[0] == CrashReason.NONFINITE
+    assert np.abs(out.terminal_obs).max() < 1e7
+
+
 # -- VecEnv: SB3 infos, truncation, auto-reset --------------------------------------------------------
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_vec_env_truncation_and_terminal_observation(hexa, backend):

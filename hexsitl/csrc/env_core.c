@@ -154,6 +154,8 @@ static void hxe_observe_block(const hxe_env* e, long i0, long i1, double* out)
         hxe_observe_with(e, i0 + j, angles[0][j], angles[1][j], angles[2][j], out + HXE_OBS * (i0 + j));
 }
 
+#define HXE_DIVERGED 1e6 /* = hexsitl.env.core.DIVERGED */
+
 /* ---- episode start (hexsitl/env/starts.py) --------------------------------------------------- */
 static void hxe_start_env(const hxe_env* e, long i)
 {
@@ -242,7 +244,10 @@ static int hxe_finish_env(const hxe_env* e, long i)
     const int64_t target = (passed && !finished) ? (tgt + 1) % G : tgt;
     e->target[i] = target;
 
-    const int finite = !e->invalid[i] && hxe_all_finite(x, e->nx);
+    /* diverged: non-finite, or any state entry beyond HXE_DIVERGED (a tumbling explicit-Euler
+     * body can spin up without bound and overflow float32 observations) */
+    int finite = !e->invalid[i] && hxe_all_finite(x, e->nx);
+    for (int64_t k = 0; finite && k < e->nx; ++k) finite = fabs(x[k]) < HXE_DIVERGED;
     int oob = 0;
     for (int a = 0; a < 3; ++a) oob = oob || x[a] < e->lo[a] || x[a] > e->hi[a];
     const int crash = !finite || oob;

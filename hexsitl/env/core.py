@@ -16,6 +16,11 @@ from hexsitl.errors import ConfigError
 from hexsitl.observation import OBS_SIZE, observe
 
 
+#: a state entry beyond this magnitude counts as diverged (crash reason "nonfinite"): an
+#: explicit-Euler body tumbling without bound would otherwise overflow float32 observations
+DIVERGED = 1e6
+
+
 @dataclass
 class StepOut:
     """What one batched step returns. Arrays over all N envs, then over the M envs that ended.
@@ -147,7 +152,8 @@ class NumpyRaceCore:
         finished = passed & (not self.track.loop) & (tgt == n_gates - 1)
         self.target = np.where(passed & ~finished, (tgt + 1) % n_gates, tgt)
 
-        finite = np.all(np.isfinite(self.states), axis=1) & ~self.sim.invalid
+        with np.errstate(invalid="ignore"):
+            finite = np.all(np.abs(self.states) < DIVERGED, axis=1) & ~self.sim.invalid
         oob = np.any(pos < self._lo, axis=1) | np.any(pos > self._hi, axis=1)
         crash = ~finite | (oob & finite)
         reward = np.where(crash, cfg.crash_reward, reward)
