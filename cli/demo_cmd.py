@@ -107,7 +107,7 @@ def demo(out_dir, track, steps, generations, workers, sitl):
         _section("6. the result as a MAVLink vehicle (pymavlink ground station, fast mode)")
         from hexsitl.sitl.demo_flight import fly_mission
 
-        r = fly_mission(onnx_path, gates=4)
+        r = fly_mission(onnx_path, gates=4, mission_s=20.0)
         click.echo(f"heartbeat {r['heartbeat']}; takeoff to {r['takeoff_altitude']:.2f} m; "
                    f"{r['gates_reached']} gates reported by MISSION_ITEM_REACHED; landed {r['landed']}, "
                    f"disarmed {r['disarmed']}")

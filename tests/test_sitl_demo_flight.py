@@ -68,6 +68,13 @@ def test_named_track_and_takeoff_altitude(started):
     assert _gone(r["pid"])
 
 
+def test_mission_time_limit_lands_whatever_the_gate_count(started):
+    r = fly_mission(POLICY, gates=1000, mission_s=6.0)
+    assert 1 <= r["gates_reached"] < 1000 and r["landed"] and r["disarmed"]
+    assert any("mission time of 6 s over" in e for e in r["events"])
+    assert _gone(r["pid"])
+
+
 def test_timeout_names_the_step_and_stops_the_vehicle(started):
     with pytest.raises(SitlError, match=r"timed out waiting for gate \d+ of 100000 \(MISSION_ITEM_REACHED\)"):
         fly_mission(POLICY, gates=100000, timeout_s=4.0)

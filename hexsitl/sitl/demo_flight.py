@@ -224,7 +224,7 @@ def _stop(proc) -> int:
 
 
 def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float = 2.0, timeout_s: float = 90.0,
-                speed="max", home: Home | None = None) -> dict:
+                speed="max", home: Home | None = None, mission_s: float | None = None) -> dict:
     """Fly `gates` gates of `track` with the ONNX policy on a `hexsitl sitl` subprocess, then land.
 
     Args:
@@ -234,6 +234,9 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
         takeoff_alt: m above home to take off to. timeout_s: wall-clock limit of the whole flight.
         speed: the vehicle's real-time factor, or "max" (lockstep, as fast as possible).
         home: the vehicle's home (default `Home()`), passed as --home.
+        mission_s: with a value, fly the mission for at most this many simulated seconds and
+            then hold and land whatever the gate count (a weak policy is a result, not an
+            error); None waits for `gates` until the flight's timeout.
 
     Returns a JSON-friendly dict: heartbeat {type, autopilot, sysid, compid}; track (name);
     takeoff_altitude (m above home, read 2 simulated s after the vehicle reported Hold);
@@ -273,7 +276,7 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
             gs.proc, gs.log, gs.deadline = proc, log, t0 + timeout_s
             result["pid"] = proc.pid
             events.append(f"started hexsitl sitl (pid {proc.pid}, speed {speed_arg})")
-            _fly(gs, items, route, home, gates, takeoff_alt, result)
+            _fly(gs, items, route, home, gates, takeoff_alt, result, mission_s)
         finally:
             gs.close()
             if proc is not None:
@@ -283,7 +286,8 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
     return result
 
 
-def _fly(gs: _GroundStation, items, route, home: Home, gates: int, takeoff_alt: float, result: dict) -> None:
+def _fly(gs: _GroundStation, items, route, home: Home, gates: int, takeoff_alt: float, result: dict,
+         mission_s: float | None = None) -> None:
     """The ground station's side of the flight; fills `result` (see fly_mission)."""
     hb = gs.wait("the vehicle's first HEARTBEAT", "HEARTBEAT")
     result["heartbeat"] = {"type": int(hb.type), "autopilot": int(hb.autopilot), "sysid": hb.get_srcSystem(),
@@ -306,9 +310,15 @@ def _fly(gs: _GroundStation, items, route, home: Home, gates: int, takeoff_alt: 
     gs.reached.clear()
     gs.set_mode(FlightMode.MISSION)
     gs.events.append("mission started")
+    mission_end = None if mission_s is None else gs.sim_ms + 1000.0 * mission_s
     while len(gs.reached) < gates:
-        gs.wait(f"gate {len(gs.reached) + 1} of {gates} (MISSION_ITEM_REACHED)", "MISSION_ITEM_REACHED")
-        gs.events.append(f"gate reached: item {gs.reached[-1]} at t {gs.sim_ms / 1000.0:.2f} s")
+        if mission_end is not None and gs.sim_ms >= mission_end:
+            gs.events.append(f"mission time of {mission_s:g} s over: {len(gs.reached)} of {gates} gates")
+            break
+        msg = gs.wait(f"gate {len(gs.reached) + 1} of {gates} (MISSION_ITEM_REACHED)", "MISSION_ITEM_REACHED",
+                      within=None if mission_end is None else 0.25)
+        if msg is not None:
+            gs.events.append(f"gate reached: item {gs.reached[-1]} at t {gs.sim_ms / 1000.0:.2f} s")
 
     gs.set_mode(FlightMode.HOLD)
     gs.wait_mode(FlightMode.HOLD, True, "Hold after the gates")
