@@ -29,6 +29,7 @@ from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.backends import make_backend
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, ExecutionConfig
 from hexsitl.evolution.evaluator import load_plugin
+from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.operators import truncation
 from hexsitl.evolution.population import breed, draw_initial, individual_id
 from hexsitl.evolution.records import GenerationRecord
@@ -292,17 +293,7 @@ def _lock(run_dir):
     path = store_path(run_dir)
     if not path.is_file():
         raise RunStoreError(f"no run store at {path}")
-    handle = open(path.parent / "run.lock", "a+")
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        return handle
-    try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        handle.close()
-        raise RunStoreError(f"{path.parent} is being run by another process") from None
-    return handle
+    return hold_lock(path.parent / "run.lock", path.parent)
 
 
 def evolve(config: EvolutionConfig, run_dir, execution: ExecutionConfig | None = None,

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, ExecutionConfig
+from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.seeds import derive_seed
 from hexsitl.evolution.store import RunStore
 from hexsitl.evolution.task import IndividualTask
@@ -113,17 +114,7 @@ def _task(config: CompareConfig, folder: Path, track_toml: str, design: Design, 
 
 
 def _lock(out: Path):
-    handle = open(out / _LOCK, "a+")
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        return handle
-    try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        handle.close()
-        raise RunStoreError(f"{out} is being run by another process") from None
-    return handle
+    return hold_lock(out / _LOCK, out)
 
 
 def start_compare(out, config: CompareConfig) -> Path:
