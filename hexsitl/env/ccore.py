@@ -27,7 +27,7 @@ import numpy as np
 from hexsitl import cbuild
 from hexsitl.env import starts
 from hexsitl.env.config import CrashReason, EnvConfig
-from hexsitl.env.core import StepOut, body_hover_starts
+from hexsitl.env.core import StepOut, batch_bodies, body_hover_starts
 from hexsitl.errors import ConfigError, SimulationError
 from hexsitl.models.dynamics import Physics
 from hexsitl.observation import OBS_SIZE, gate_observation
@@ -159,15 +159,8 @@ class CompiledRaceCore:
 
     def __init__(self, airframes, track, config: EnvConfig = EnvConfig(), n_envs: int = 1,
                  seed: int = 0, threads: int = 1, simulator=None):
-        from hexsitl.simulator import Simulator
-
-        if not isinstance(airframes, (list, tuple)):
-            airframes = [airframes] * n_envs
-        if len(airframes) != n_envs:
-            raise ConfigError(f"got {len(airframes)} airframes for {n_envs} envs")
         self.config, self.track, self.n_envs = config, track, n_envs
-        self.airframes = list(airframes)
-        self.sim = simulator or Simulator(self.airframes, config.physics, threads=threads)
+        self.airframes, self.sim = batch_bodies(airframes, n_envs, config, threads, simulator)
         if self.sim.n != n_envs or self.sim.config != config.physics:
             raise ConfigError("the simulator does not match the envs (batch size or physics)")
         if self.sim.backend != "compiled":

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hexsitl.env.config import CrashReason, EnvConfig
-from hexsitl.env.starts import euler_to_quat, start_states
+from hexsitl.env.starts import start_states
 from hexsitl.errors import ConfigError
 from hexsitl.observation import OBS_SIZE, observe
 
@@ -63,20 +63,25 @@ def body_hover_starts(airframes, config: EnvConfig):
             np.array([solved[id(af)][1] for af in airframes]))
 
 
+def batch_bodies(airframes, n_envs: int, config: EnvConfig, threads: int, simulator=None):
+    """(airframes list of N, Simulator) for a core: one airframe repeated or N of them."""
+    from hexsitl.simulator import Simulator
+
+    if not isinstance(airframes, (list, tuple)):
+        airframes = [airframes] * n_envs
+    if len(airframes) != n_envs:
+        raise ConfigError(f"got {len(airframes)} airframes for {n_envs} envs")
+    airframes = list(airframes)
+    return airframes, simulator or Simulator(airframes, config.physics, threads=threads)
+
+
 class NumpyRaceCore:
     """N racing envs over a Simulator. Args: airframes (one or N), track, config, n_envs, seed."""
 
     def __init__(self, airframes, track, config: EnvConfig = EnvConfig(), n_envs: int = 1,
                  seed: int = 0, threads: int = 1, simulator=None):
-        from hexsitl.simulator import Simulator
-
-        if not isinstance(airframes, (list, tuple)):
-            airframes = [airframes] * n_envs
-        if len(airframes) != n_envs:
-            raise ConfigError(f"got {len(airframes)} airframes for {n_envs} envs")
         self.config, self.track, self.n_envs = config, track, n_envs
-        self.airframes = list(airframes)
-        self.sim = simulator or Simulator(self.airframes, config.physics, threads=threads)
+        self.airframes, self.sim = batch_bodies(airframes, n_envs, config, threads, simulator)
         self.nx, self.n_act = self.sim.nx, self.sim.nu
         self.obs_size = OBS_SIZE
         self.dt = config.physics.dt
