@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -24,11 +23,8 @@ from hexsitl.errors import ConfigError, FileFormatError
 from hexsitl.models.dynamics import Physics
 from hexsitl.models.genome import MAX_ARMS, MIN_ARMS
 from hexsitl.models.propellers import PROPELLERS
+from hexsitl.tomlio import read_toml
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 #: the production evaluator: real PPO training then the 12 s evaluation rollout
 DEFAULT_EVALUATOR = "hexsitl.evolution.evaluator:train_and_evaluate"
@@ -235,12 +231,7 @@ class EvolutionConfig:
     @classmethod
     def load(cls, path) -> "EvolutionConfig":
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except (OSError, UnicodeDecodeError) as exc:
-            raise FileFormatError(path, None, f"cannot read ({exc})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise FileFormatError(path, None, f"not valid TOML ({exc})") from None
+        data = read_toml(path)
         try:
             return cls.from_dict(data, source=path)
         except ConfigError as exc:

@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from hexsitl.errors import ConfigError, FileFormatError
+from hexsitl.tomlio import read_toml
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 
 @dataclass(frozen=True)
@@ -114,10 +110,7 @@ class TrainConfig:
     @classmethod
     def load(cls, path) -> "TrainConfig":
         path = Path(path)
-        try:
-            d = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise FileFormatError(path, None, f"cannot read training config ({exc})") from None
+        d = read_toml(path)
         for key in ("steps", "minutes", "start_random", "tensorboard", "final_learning_rate"):
             d.setdefault(key, None)
         try:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,11 +12,8 @@ import tomli_w
 
 from hexsitl.errors import ConfigError, FileFormatError, RunStoreError
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig
+from hexsitl.tomlio import read_toml
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 CONFIG_NAME = "compare.toml"
 #: the paper's four tasks
@@ -221,12 +217,7 @@ class CompareConfig:
     @classmethod
     def load(cls, path) -> "CompareConfig":
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except (OSError, UnicodeDecodeError) as exc:
-            raise FileFormatError(path, None, f"cannot read ({exc})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise FileFormatError(path, None, f"not valid TOML ({exc})") from None
+        data = read_toml(path)
         try:
             return cls.from_dict(data, source=path)
         except (ConfigError, TypeError) as exc:
