@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from hexsitl.cli.progress import TrainingsBar
 from hexsitl.errors import ConfigError
 
 #: --set names a comparison accepts besides train_options.NAME
@@ -16,28 +17,12 @@ def _split(values) -> list[str]:
     return [v.strip() for item in values for v in item.split(",") if v.strip()]
 
 
-class _Display:
-    """A rich progress bar over the comparison's trainings."""
+class _Display(TrainingsBar):
+    """The comparison's bar: the training just recorded."""
 
-    def __init__(self, enabled: bool):
-        self.enabled, self.bar, self.task = enabled, None, None
-
-    def __call__(self, p) -> None:
-        if not self.enabled:
-            return
-        if self.bar is None:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                TextColumn("trainings"), TimeElapsedColumn())
-            self.bar.start()
-            self.task = self.bar.add_task("comparison", total=p.total, completed=p.done)
+    def describe(self, p) -> str:
         label = "comparison" if p.key is None else f"{p.task}: {p.key}"
-        self.bar.update(self.task, completed=p.done, total=p.total, description=f"{label:<32}")
-
-    def stop(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
+        return f"{label:<32}"
 
 
 @click.command()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from hexsitl.cli.progress import TrainingsBar
 from hexsitl.errors import ConfigError
 
 if sys.version_info >= (3, 11):
@@ -54,33 +55,15 @@ def _build_config(preset, config_file, options: dict, sets: dict):
     return base.replace(**sets, **overrides)
 
 
-class EvolutionDisplay:
-    """A rich progress bar over the run's trainings: generation, best and mean fitness, ETA."""
+class EvolutionDisplay(TrainingsBar):
+    """The evolution's bar: generation, best and mean fitness, ETA."""
 
-    def __init__(self, enabled: bool):
-        self.enabled, self.bar, self.task = enabled, None, None
-
-    def __call__(self, p) -> None:
-        if not self.enabled:
-            return
-        if self.bar is None:
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                       TimeElapsedColumn, TimeRemainingColumn)
-
-            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                TextColumn("trainings"), TimeElapsedColumn(), TextColumn("ETA"),
-                                TimeRemainingColumn(), transient=False)
-            self.bar.start()
-            self.task = self.bar.add_task("", total=p.total, completed=p.done)
+    def describe(self, p) -> str:
         fit = ("best -  mean -" if p.best_fitness is None
                else f"best {p.best_fitness:g}  mean {p.mean_fitness:.2f}")
         stage = {"initial": "initial population", "fresh": "fresh-seed retraining",
                  "finished": "finished"}.get(p.phase, f"generation {p.generation}/{p.generations}")
-        self.bar.update(self.task, completed=p.done, total=p.total, description=f"{stage:<22} {fit}")
-
-    def stop(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
+        return f"{stage:<22} {fit}"
 
 
 @click.command()

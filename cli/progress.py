@@ -49,3 +49,34 @@ def _default(o):
 
 def stderr_is_tty() -> bool:
     return sys.stderr.isatty()
+
+
+class TrainingsBar:
+    """A rich progress bar over a run's trainings (evolution, comparison): done/total, ETA.
+
+    Subclasses say what the bar's label is for a progress report `p` (with p.done, p.total).
+    """
+
+    def __init__(self, enabled: bool):
+        self.enabled, self.bar, self.task = enabled, None, None
+
+    def describe(self, p) -> str:  # pragma: no cover - overridden
+        return ""
+
+    def __call__(self, p) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeElapsedColumn, TimeRemainingColumn)
+
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("trainings"), TimeElapsedColumn(), TextColumn("ETA"),
+                                TimeRemainingColumn(), transient=False)
+            self.bar.start()
+            self.task = self.bar.add_task("", total=p.total, completed=p.done)
+        self.bar.update(self.task, completed=p.done, total=p.total, description=self.describe(p))
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
