@@ -20,16 +20,7 @@ PI = math.pi
 CIRCLE_START_OBS = [-1.5, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1.5, 1.5, 0, PI / 2]
 
 
-def _compiled_available() -> bool:
-    try:
-        import hexsitl.env.ccore  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-BACKENDS = ["numpy", pytest.param("compiled", marks=pytest.mark.skipif(
-    not _compiled_available(), reason="the compiled env core is not available"))]
+from env_backends import BACKENDS  # noqa: E402
 
 
 def test_registered_env_passes_the_env_checker():

@@ -15,16 +15,7 @@ from hexsitl.tracks import Gate, Track
 PI = math.pi
 
 
-def _compiled_available() -> bool:
-    try:
-        import hexsitl.env.ccore  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-BACKENDS = ["numpy", pytest.param("compiled", marks=pytest.mark.skipif(
-    not _compiled_available(), reason="the compiled env core is not available"))]
+from env_backends import BACKENDS  # noqa: E402
 
 # Three gates: G0 faces east (yaw pi/2), G1 faces south (yaw pi), G2 has yaw -3 (just past -pi/2 ... -pi).
 GATES = np.array([[0.5, 1.0, -1.5], [0.5, 3.0, -1.0], [-1.0, 2.0, -1.5]])

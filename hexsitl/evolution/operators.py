@@ -16,8 +16,11 @@ LENGTH_COLUMN = 0
 
 
 @dataclass(frozen=True)
-class Mutation:
-    """What one mutation changed: arm index, gene name, old and new value (genome units)."""
+class GeneChange:
+    """One change of one gene: arm index, gene name, old and new value (genome units).
+
+    A mutation is one; a repair is a sequence of them.
+    """
 
     arm: int
     gene: str
@@ -26,6 +29,10 @@ class Mutation:
 
     def to_dict(self) -> dict:
         return {"arm": self.arm, "gene": self.gene, "old": self.old, "new": self.new}
+
+
+#: what one mutation changed
+Mutation = GeneChange
 
 
 def mutate(genome: np.ndarray, rng: np.random.Generator, sigma: float = 0.05) -> tuple[np.ndarray, Mutation]:
@@ -99,4 +106,4 @@ def truncation(fitness, mu: int, ids=None) -> np.ndarray:
     return _rank_order(f, idx)[:mu]
 
 
-__all__ = ["Mutation", "mutate", "tournament", "truncation"]
+__all__ = ["GeneChange", "Mutation", "mutate", "tournament", "truncation"]

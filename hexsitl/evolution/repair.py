@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexsitl.evolution.operators import GeneChange
 from hexsitl.models.airframe import motor_geometry
 from hexsitl.models.collision import box_half_extents, overlapping_pairs
 from hexsitl.models.genome import GENES, GENOME_HIGH, GENOME_LOW, normalise_genome
@@ -38,17 +39,8 @@ GRID = 720  # scan points per gene (0.5 deg for angles, 0.43 mm for l)
 REFINE, REFINE_ROUNDS = 64, 5  # refinement: 64 points per round, 5 rounds (64^5 ~ 1e9)
 
 
-@dataclass(frozen=True)
-class RepairMove:
-    """One repair move: arm, gene name, value before and after (genome units)."""
-
-    arm: int
-    gene: str
-    old: float
-    new: float
-
-    def to_dict(self) -> dict:
-        return {"arm": self.arm, "gene": self.gene, "old": self.old, "new": self.new}
+#: one repair move: arm, gene, value before and after
+RepairMove = GeneChange
 
 
 @dataclass(frozen=True)
