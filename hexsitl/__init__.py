@@ -6,7 +6,7 @@ Top-level names load lazily so `import hexsitl` stays light:
 
 from __future__ import annotations
 
-import importlib
+from hexsitl.lazy import lazy_getattr
 
 __version__ = "0.1.0"
 
@@ -24,10 +24,4 @@ _LAZY = {
 __all__ = sorted(_LAZY) + ["__version__"]
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        module, attr = _LAZY[name].split(":")
-        value = getattr(importlib.import_module(module), attr)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'hexsitl' has no attribute {name!r}")
+__getattr__ = lazy_getattr("hexsitl", _LAZY, globals())

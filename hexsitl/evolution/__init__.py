@@ -6,7 +6,7 @@ Entry points: `evolve(config, run_dir)`, `resume(run_dir)`, `RunStore.open(run_d
 
 from __future__ import annotations
 
-import importlib
+from hexsitl.lazy import lazy_getattr
 
 _LAZY = {
     "EvolutionConfig": "hexsitl.evolution.config",
@@ -33,9 +33,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'hexsitl.evolution' has no attribute {name!r}")
+__getattr__ = lazy_getattr("hexsitl.evolution", _LAZY, globals())

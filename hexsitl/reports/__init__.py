@@ -8,7 +8,7 @@ Entry points: `write_report(runs, out_dir)` (hexsitl report), `CompareConfig` / 
 
 from __future__ import annotations
 
-import importlib
+from hexsitl.lazy import lazy_getattr
 
 _LAZY = {
     "write_report": "hexsitl.reports.report",
@@ -29,9 +29,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'hexsitl.reports' has no attribute {name!r}")
+__getattr__ = lazy_getattr("hexsitl.reports", _LAZY, globals())

@@ -10,7 +10,7 @@ Everything MAVLink is imported lazily through `hexsitl.sitl.mavlink.dialect()`.
 
 from __future__ import annotations
 
-import importlib
+from hexsitl.lazy import lazy_getattr
 
 _LAZY = {
     "Home": "hexsitl.sitl.geo:Home",
@@ -26,8 +26,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        module, attr = _LAZY[name].split(":")
-        return getattr(importlib.import_module(module), attr)
-    raise AttributeError(f"module 'hexsitl.sitl' has no attribute {name!r}")
+__getattr__ = lazy_getattr("hexsitl.sitl", _LAZY, globals())
