@@ -151,3 +151,29 @@ def test_evaluate_rejects_missing_and_garbage_folders(run_a, tmp_path, capsys):
         assert exc.value.code == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and err.count("\n") == 1, err
+
+
+def test_keep_best_saves_the_best_evaluated_policy_and_leaves_training_unchanged(run_a, tmp_path):
+    cfg = TINY.replace(keep_best_every=1024)
+    res = train("hexacopter", "circle", cfg, tmp_path / "best")
+    summary = json.loads((res.out_dir / art.SUMMARY).read_text())
+    records = summary["checkpoints"]
+    # one evaluation after each update (1024, 2048 steps): the final policy is among them
+    assert [r["steps"] for r in records] == [1024, 2048]
+    best = max(records, key=lambda r: (r["gates"], r["return"]))
+    assert summary["kept"] == best == res.kept
+    # the saved folder holds exactly that policy and its normalisation
+    ev = evaluate(res.out_dir)
+    assert (ev.gates, ev.episode_return) == (best["gates"], best["return"])
+    # evaluating draws no random numbers: the training itself is the plain run's
+    assert (res.out_dir / art.EPISODES).read_bytes() == (run_a.out_dir / art.EPISODES).read_bytes()
+    final = evaluate(run_a.out_dir)
+    assert (final.gates, final.episode_return) == (records[-1]["gates"], records[-1]["return"])
+    assert TrainConfig.load(res.out_dir / art.CONFIG) == cfg
+    result = CliRunner().invoke(cli, ["train", *TINY_CLI, "--keep-best-every", "1024", "--out",
+                                      str(tmp_path / "cli"), "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert (data["kept_steps"], data["kept_gates"]) == (best["steps"], best["gates"])
+    with pytest.raises(Exception, match="keep_best_every"):
+        TINY.replace(keep_best_every=0)

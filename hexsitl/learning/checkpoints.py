@@ -1,4 +1,8 @@
-"""Fitness of the policy being trained, measured at wall-clock checkpoints (learning-curve benchmarks)."""
+"""Fitness of the policy being trained, measured at checkpoints.
+
+`checkpoint_callback` records it every so many training seconds (learning-curve benchmarks);
+`BestCheckpoint` keeps the best policy seen, every so many env steps (`keep_best_every`).
+"""
 
 from __future__ import annotations
 
@@ -64,3 +68,73 @@ def checkpoint_callback(airframe, track, physics: str, every_seconds: float, rec
             return time.time() - self.t0 - self.paused < stop_after_seconds
 
     return Checkpoints()
+
+
+class BestCheckpoint:
+    """Evaluate the policy every `every_steps` env steps (between updates) and keep the best.
+
+    The evaluation is the paper's fitness: the deterministic 12 s rollout from the track's
+    start with the track's own bounds. Best = most gates, then the higher episode return.
+    The final policy is always evaluated too.
+    `callback()` is the SB3 callback; after training, `restore(model, venv)` puts the best
+    weights and normalisation statistics back. Evaluations use no random numbers, so a
+    step-budget training stays reproducible.
+    """
+
+    def __init__(self, airframe, track, physics: str, every_steps: int):
+        from hexsitl.env.config import EnvConfig, StartConfig
+        from hexsitl.models.dynamics import PhysicsConfig
+
+        self.airframe, self.track, self.every = airframe, track, int(every_steps)
+        self.env_config = EnvConfig(physics=PhysicsConfig(physics), start=StartConfig(enabled=False))
+        #: (env steps, gates, episode return) of every evaluation, in order
+        self.records: list[tuple[int, int, float]] = []
+        self.best: tuple[int, int, float] | None = None
+        self._state = None
+
+    def evaluate(self, model, venv) -> None:
+        from hexsitl.learning.evaluate import rollout
+
+        out, _, _ = rollout(LivePolicy(model, venv), self.airframe, self.track, self.env_config)
+        rec = (int(model.num_timesteps), int(out.ep_gates[0]), float(out.ep_return[0]))
+        self.records.append(rec)
+        if self.best is None or rec[1:] > self.best[1:]:
+            self.best = rec
+            rms = getattr(venv, "obs_rms", None)
+            self._state = ({k: v.detach().clone() for k, v in model.policy.state_dict().items()},
+                           None if rms is None else (rms.mean.copy(), rms.var.copy(), rms.count))
+
+    def callback(self):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        keeper = self
+
+        class KeepBest(BaseCallback):
+            def _on_training_start(self):
+                self.next = keeper.every
+
+            def _on_rollout_start(self):
+                # after the previous rollout's update: the policy that num_timesteps trained
+                if self.num_timesteps >= self.next:
+                    keeper.evaluate(self.model, self.training_env)
+                    while self.next <= self.num_timesteps:
+                        self.next += keeper.every
+
+            def _on_training_end(self):
+                if not keeper.records or keeper.records[-1][0] != self.num_timesteps:
+                    keeper.evaluate(self.model, self.training_env)
+
+            def _on_step(self):
+                return True
+
+        return KeepBest()
+
+    def restore(self, model, venv) -> tuple[int, int, float] | None:
+        """Load the best policy (and its normalisation) into model and venv; return its record."""
+        if self._state is None:
+            return None
+        weights, rms = self._state
+        model.policy.load_state_dict(weights)
+        if rms is not None:
+            venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = rms[0].copy(), rms[1].copy(), rms[2]
+        return self.best

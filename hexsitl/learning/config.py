@@ -36,6 +36,9 @@ class TrainConfig:
         bounds_margin: (m) x, y, z widening of the out-of-bounds box during training only (the
             room the public code's current tracks give); evaluation uses the track's bounds.
         threads: torch threads (set per training; evolution workers use 1).
+        keep_best_every: evaluate the paper's fitness (deterministic 12 s rollout from the
+            start) every this many env steps, at rollout ends, and save the best policy seen
+            instead of the final one; None saves the final policy, as the paper did.
         tensorboard: a TensorBoard log folder, or None.
         backend: env core, "auto" | "compiled" | "numpy".
     """
@@ -63,6 +66,7 @@ class TrainConfig:
     start_random: bool | None = True
     bounds_margin: tuple[float, float, float] = (2.0, 2.0, 4.5)
     threads: int = 1
+    keep_best_every: int | None = None
     tensorboard: str | None = None
     backend: str = "auto"
 
@@ -81,6 +85,8 @@ class TrainConfig:
                               f"of batch_size ({self.batch_size})")
         if self.threads < 1:
             raise ConfigError("threads must be at least 1")
+        if self.keep_best_every is not None and self.keep_best_every < 1:
+            raise ConfigError("keep_best_every must be a positive number of env steps (or absent)")
 
     def replace(self, **kw) -> "TrainConfig":
         return replace(self, **kw)
@@ -111,7 +117,7 @@ class TrainConfig:
     def load(cls, path) -> "TrainConfig":
         path = Path(path)
         d = read_toml(path)
-        for key in ("steps", "minutes", "start_random", "tensorboard", "final_learning_rate"):
+        for key in ("steps", "minutes", "start_random", "tensorboard", "final_learning_rate", "keep_best_every"):
             d.setdefault(key, None)
         try:
             return cls.from_dict(d)

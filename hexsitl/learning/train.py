@@ -19,7 +19,10 @@ from hexsitl.models.dynamics import PhysicsConfig
 
 @dataclass(frozen=True)
 class TrainResult:
-    """What a training produced. episode_rewards/episode_steps: (E,) in finishing order."""
+    """What a training produced. episode_rewards/episode_steps: (E,) in finishing order.
+
+    kept: with keep_best_every, the saved checkpoint {"steps", "gates", "return"}; else None.
+    """
 
     out_dir: Path
     steps: int
@@ -27,6 +30,7 @@ class TrainResult:
     episode_rewards: np.ndarray
     episode_steps: np.ndarray
     episode_gates: np.ndarray
+    kept: dict | None = None
 
 
 def env_config_for(config: TrainConfig) -> EnvConfig:
@@ -140,9 +144,16 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
         if config.hover_bias:
             _bias_to_hover(model, airframe)
         budget = config.steps if config.steps is not None else 10**12
+        keeper = None
+        if config.keep_best_every is not None:
+            from hexsitl.learning.checkpoints import BestCheckpoint
+
+            keeper = BestCheckpoint(airframe, track, config.physics, config.keep_best_every)
+            callbacks = (*callbacks, keeper.callback())
         t0 = time.time()
         model.learn(total_timesteps=budget, callback=[_callback(config, raw, progress), *callbacks])
         seconds = time.time() - t0
+        kept = keeper.restore(model, venv) if keeper is not None else None
     finally:
         torch.set_num_threads(previous_threads)
 
@@ -159,11 +170,14 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     steps = int(model.num_timesteps)
     summary = {"steps": steps, "seconds": seconds, "steps_per_second": steps / max(seconds, 1e-9),
                "episodes": len(raw.episodes), "seed": config.seed, "physics": config.physics}
+    if keeper is not None:
+        summary["checkpoints"] = [{"steps": s, "gates": g, "return": r} for s, g, r in keeper.records]
+        summary["kept"] = None if kept is None else {"steps": kept[0], "gates": kept[1], "return": kept[2]}
     (out_dir / art.SUMMARY).write_text(json.dumps(summary, indent=2))
     eps = raw.episodes
     return TrainResult(out_dir, steps, seconds,
                        np.array([e["return"] for e in eps]), np.array([e["step"] for e in eps], dtype=np.int64),
-                       np.array([e["gates"] for e in eps], dtype=np.int64))
+                       np.array([e["gates"] for e in eps], dtype=np.int64), summary.get("kept"))
 
 
 def rollout_budget(config: TrainConfig) -> int:
