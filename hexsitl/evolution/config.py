@@ -93,8 +93,8 @@ class EvolutionConfig:
     lambda_: int = 4
     #: generations after the initial population (paper 40)
     generations: int = 2
-    #: environment steps of PPO per training (paper 2.5e8); 3.5 M is about a minute on one core,
-    #: where the hexacopter on circle typically passes 40-58 gates (docs/learning.md)
+    #: environment steps of PPO per training (paper 2.5e8); 3.5 M is about 50 s on one core, the
+    #: onset of learning: the hexacopter on circle passes 0-45 gates there, by seed (docs/results.md)
     steps: int = 3_500_000
     #: physics of the training environment: "paper" (the paper's model, fast) or "realistic"
     physics: str = "paper"
@@ -252,7 +252,7 @@ def _key(name: str) -> str:
     return "lambda" if name == "lambda_" else name
 
 
-#: the presets; quick finishes on a 2-core machine in about 12 minutes for one track
+#: the presets; quick finishes on a 2-core machine in about 9 minutes for one track
 #: (19 trainings of 3.5 M steps, two at a time)
 PRESETS: dict[str, EvolutionConfig] = {
     "quick": EvolutionConfig(preset="quick"),
