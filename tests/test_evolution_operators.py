@@ -98,11 +98,15 @@ def test_tournament_keeps_fittest_of_three_drawn_with_replacement():
     assert np.allclose(wins, expected, atol=0.015)
 
 
-def test_tournament_ties_go_to_the_smaller_id():
-    fitness = np.array([4.0, 4.0, 4.0])
-    ids = np.array([12, 3, 7])
-    assert tournament(fitness, ScriptedRng([[0, 2, 1]]), ids=ids) == 1
-    assert tournament(fitness, ScriptedRng([[0, 2, 0]]), ids=ids) == 2
+def test_tournament_ties_go_to_the_first_drawn_so_tied_members_win_equally():
+    fitness = np.array([4.0, 4.0, 4.0, 1.0])
+    assert tournament(fitness, ScriptedRng([[3, 2, 1]])) == 2
+    assert tournament(fitness, ScriptedRng([[1, 2, 0]])) == 1
+    rng = np.random.default_rng(0)
+    wins = np.bincount([tournament(fitness, rng) for _ in range(30000)], minlength=4) / 30000
+    # index 3 wins only when drawn three times: (1/4)^3; the others share the rest equally
+    expected = np.array([(1 - 1 / 64) / 3] * 3 + [1 / 64])
+    assert np.allclose(wins, expected, atol=0.01)
 
 
 def test_truncation_keeps_the_best_mu_best_first():

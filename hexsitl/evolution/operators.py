@@ -71,22 +71,22 @@ def _rank_order(fitness: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return np.lexsort((ids, -fitness))
 
 
-def tournament(fitness, rng: np.random.Generator, size: int = 3, ids=None) -> int:
+def tournament(fitness, rng: np.random.Generator, size: int = 3) -> int:
     """Tournament selection with replacement: draw `size` members uniformly, keep the fittest.
+
+    A tie goes to the member drawn first, so tied members win equally often. Integer gate
+    counts tie often; an age tie-break would hand the oldest of them every tied tournament.
 
     Args:
         fitness: (mu,) fitness of the population.
         rng: random stream.
         size: tournament size (paper 3); members are drawn with replacement.
-        ids: (mu,) individual ids breaking fitness ties (smaller wins); default the index.
     Returns:
         Index into `fitness` of the winner.
     """
     f = np.asarray(fitness, dtype=float)
-    idx = np.arange(f.size) if ids is None else np.asarray(ids)
     drawn = rng.integers(f.size, size=size)
-    best = _rank_order(f[drawn], idx[drawn])[0]
-    return int(drawn[best])
+    return int(drawn[int(np.argmax(f[drawn]))])  # argmax: the first of the maxima
 
 
 def truncation(fitness, mu: int, ids=None) -> np.ndarray:

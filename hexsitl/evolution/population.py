@@ -97,7 +97,7 @@ def breed(config: EvolutionConfig, generation: int, slot: int, parent_ids, paren
     diameter = get_propeller(config.propeller).diameter
     for attempt in range(config.max_redraws):
         rng = rng_for(config.seed, Stream.BREED, generation, slot, attempt)
-        winner = tournament(parent_fitness, rng, config.tournament_size, ids)
+        winner = tournament(parent_fitness, rng, config.tournament_size)
         child, mutation = mutate(genomes[winner], rng, config.mutation_sigma)
         fixed = repair(child, diameter, config.repair_max_moves)
         if fixed is None:
