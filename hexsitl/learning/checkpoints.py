@@ -26,6 +26,14 @@ class LivePolicy:
         return np.clip((np.clip(a, -1, 1) + 1.0) / 2.0, 0.0, 1.0)
 
 
+def live_fitness(model, venv, airframe, track, physics: str) -> tuple[int, float]:
+    """(gates, episode return) of the paper's 12 s evaluation of the policy being trained."""
+    from hexsitl.learning.evaluate import evaluation_config, rollout
+
+    out, _, _ = rollout(LivePolicy(model, venv), airframe, track, evaluation_config(physics))
+    return int(out.ep_gates[0]), float(out.ep_return[0])
+
+
 def checkpoint_callback(airframe, track, physics: str, every_seconds: float, records: list,
                         stop_after_seconds: float | None = None):
     """An SB3 callback appending (train_seconds, steps, gates) every `every_seconds` of training.
@@ -35,12 +43,6 @@ def checkpoint_callback(airframe, track, physics: str, every_seconds: float, rec
     """
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from hexsitl.env.config import EnvConfig, StartConfig
-    from hexsitl.learning.evaluate import rollout
-    from hexsitl.models.dynamics import PhysicsConfig
-
-    env_config = EnvConfig(physics=PhysicsConfig(physics), start=StartConfig(enabled=False))
-
     class Checkpoints(BaseCallback):
         def _on_training_start(self):
             self.t0 = time.time()
@@ -49,8 +51,8 @@ def checkpoint_callback(airframe, track, physics: str, every_seconds: float, rec
 
         def _record(self, elapsed):
             t = time.time()
-            out, _, _ = rollout(LivePolicy(self.model, self.training_env), airframe, track, env_config)
-            records.append((elapsed, int(self.num_timesteps), int(out.ep_gates[0])))
+            gates, _ = live_fitness(self.model, self.training_env, airframe, track, physics)
+            records.append((elapsed, int(self.num_timesteps), gates))
             self.paused += time.time() - t
 
         def _on_training_end(self):
@@ -82,21 +84,15 @@ class BestCheckpoint:
     """
 
     def __init__(self, airframe, track, physics: str, every_steps: int):
-        from hexsitl.env.config import EnvConfig, StartConfig
-        from hexsitl.models.dynamics import PhysicsConfig
-
-        self.airframe, self.track, self.every = airframe, track, int(every_steps)
-        self.env_config = EnvConfig(physics=PhysicsConfig(physics), start=StartConfig(enabled=False))
+        self.airframe, self.track, self.physics, self.every = airframe, track, physics, int(every_steps)
         #: (env steps, gates, episode return) of every evaluation, in order
         self.records: list[tuple[int, int, float]] = []
         self.best: tuple[int, int, float] | None = None
         self._state = None
 
     def evaluate(self, model, venv) -> None:
-        from hexsitl.learning.evaluate import rollout
-
-        out, _, _ = rollout(LivePolicy(model, venv), self.airframe, self.track, self.env_config)
-        rec = (int(model.num_timesteps), int(out.ep_gates[0]), float(out.ep_return[0]))
+        gates, ret = live_fitness(model, venv, self.airframe, self.track, self.physics)
+        rec = (int(model.num_timesteps), gates, ret)
         self.records.append(rec)
         if self.best is None or rec[1:] > self.best[1:]:
             self.best = rec

@@ -39,6 +39,11 @@ class EvalResult:
                 "steps": self.steps}
 
 
+def evaluation_config(physics: str) -> EnvConfig:
+    """The env of the paper's fitness: the track's fixed start and its own bounds."""
+    return EnvConfig(physics=PhysicsConfig(physics), start=StartConfig(enabled=False))
+
+
 def rollout(policy, airframe, track, env_config: EnvConfig):
     """One deterministic episode. Returns (StepOut of the end, positions (T+1, 3), speeds)."""
     from hexsitl.env.factory import make_core
@@ -89,8 +94,7 @@ def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None
             rets = art.read_episodes(run_dir / art.EPISODES)["return"]
             max_reward = float(rets.max()) if rets.size else None
     airframe, track = resolve_inputs(airframe, track)
-    env_config = EnvConfig(physics=PhysicsConfig(physics), start=StartConfig(enabled=False))
-    out, positions, speeds = rollout(pol, airframe, track, env_config)
+    out, positions, speeds = rollout(pol, airframe, track, evaluation_config(physics))
     reason = CrashReason(int(out.ep_crash[0]))
     crashed = reason in (CrashReason.OUT_OF_BOUNDS, CrashReason.NONFINITE)
     gates = 0 if (crashed and crash_means_zero) else int(out.ep_gates[0])
