@@ -6,7 +6,8 @@
 #
 #   bash examples/results_experiment.sh [OUTDIR]     # default OUTDIR: runs
 #
-# About 12 minutes per evolution run and 40 minutes for the comparison on a 2-core machine.
+# Measured on a 2-core machine: about 9 minutes per evolution run and 31 for the comparison
+# (docs/results.md).
 set -euo pipefail
 OUT=${1:-runs}
 HEXSITL=${HEXSITL:-hexsitl}

@@ -85,16 +85,17 @@ class BestCheckpoint:
 
     def __init__(self, airframe, track, physics: str, every_steps: int):
         self.airframe, self.track, self.physics, self.every = airframe, track, physics, int(every_steps)
-        #: (env steps, gates, episode return) of every evaluation, in order
-        self.records: list[tuple[int, int, float]] = []
-        self.best: tuple[int, int, float] | None = None
+        #: {"steps", "gates", "return"} of every evaluation, in order
+        self.records: list[dict] = []
+        #: the record of the kept policy
+        self.best: dict | None = None
         self._state = None
 
     def evaluate(self, model, venv) -> None:
         gates, ret = live_fitness(model, venv, self.airframe, self.track, self.physics)
-        rec = (int(model.num_timesteps), gates, ret)
+        rec = {"steps": int(model.num_timesteps), "gates": gates, "return": ret}
         self.records.append(rec)
-        if self.best is None or rec[1:] > self.best[1:]:
+        if self.best is None or (gates, ret) > (self.best["gates"], self.best["return"]):
             self.best = rec
             rms = getattr(venv, "obs_rms", None)
             self._state = ({k: v.detach().clone() for k, v in model.policy.state_dict().items()},
@@ -117,7 +118,7 @@ class BestCheckpoint:
                         self.next += keeper.every
 
             def _on_training_end(self):
-                if not keeper.records or keeper.records[-1][0] != self.num_timesteps:
+                if not keeper.records or keeper.records[-1]["steps"] != self.num_timesteps:
                     keeper.evaluate(self.model, self.training_env)
 
             def _on_step(self):
@@ -125,7 +126,7 @@ class BestCheckpoint:
 
         return KeepBest()
 
-    def restore(self, model, venv) -> tuple[int, int, float] | None:
+    def restore(self, model, venv) -> dict | None:
         """Load the best policy (and its normalisation) into model and venv; return its record."""
         if self._state is None:
             return None

@@ -37,8 +37,9 @@ class TrainConfig:
             room the public code's current tracks give); evaluation uses the track's bounds.
         threads: torch threads (set per training; evolution workers use 1).
         keep_best_every: evaluate the paper's fitness (deterministic 12 s rollout from the
-            start) every this many env steps, at rollout ends, and save the best policy seen
-            instead of the final one; None saves the final policy, as the paper did.
+            start) every this many env steps, between PPO updates and at the end, and save
+            the best policy seen instead of the final one; None saves the final policy, as
+            the paper did.
         tensorboard: a TensorBoard log folder, or None.
         backend: env core, "auto" | "compiled" | "numpy".
     """
@@ -117,7 +118,8 @@ class TrainConfig:
     def load(cls, path) -> "TrainConfig":
         path = Path(path)
         d = read_toml(path)
-        for key in ("steps", "minutes", "start_random", "tensorboard", "final_learning_rate", "keep_best_every"):
+        for key in ("steps", "minutes", "start_random", "tensorboard", "final_learning_rate",
+                    "keep_best_every"):
             d.setdefault(key, None)
         try:
             return cls.from_dict(d)

@@ -171,13 +171,12 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     summary = {"steps": steps, "seconds": seconds, "steps_per_second": steps / max(seconds, 1e-9),
                "episodes": len(raw.episodes), "seed": config.seed, "physics": config.physics}
     if keeper is not None:
-        summary["checkpoints"] = [{"steps": s, "gates": g, "return": r} for s, g, r in keeper.records]
-        summary["kept"] = None if kept is None else {"steps": kept[0], "gates": kept[1], "return": kept[2]}
+        summary["checkpoints"], summary["kept"] = keeper.records, kept
     (out_dir / art.SUMMARY).write_text(json.dumps(summary, indent=2))
     eps = raw.episodes
     return TrainResult(out_dir, steps, seconds,
                        np.array([e["return"] for e in eps]), np.array([e["step"] for e in eps], dtype=np.int64),
-                       np.array([e["gates"] for e in eps], dtype=np.int64), summary.get("kept"))
+                       np.array([e["gates"] for e in eps], dtype=np.int64), kept)
 
 
 def rollout_budget(config: TrainConfig) -> int:
