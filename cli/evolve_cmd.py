@@ -18,7 +18,9 @@ else:  # pragma: no cover
 # CLI option -> EvolutionConfig field, for the options that change a run's result
 RESULT_OPTIONS = {"track": "track", "mu": "mu", "lambda_": "lambda_", "generations": "generations",
                   "steps": "steps", "physics": "physics", "threads": "threads", "seed": "seed",
-                  "fresh_seeds": "fresh_seeds", "evaluator": "evaluator", "hover_test": "hover_test"}
+                  "fresh_seeds": "fresh_seeds", "evaluator": "evaluator", "hover_test": "hover_test",
+                  "inherit": "inherit", "inherit_steps": "inherit_steps", "repeats": "repeats",
+                  "init": "init"}
 
 
 def _parse_set(items) -> dict:
@@ -68,7 +70,8 @@ class EvolutionDisplay(TrainingsBar):
 
 @click.command()
 @click.option("--task", "--track", "track", metavar="TRACK", help="Race track: a bundled name or a track file.")
-@click.option("--preset", type=click.Choice(["quick", "paper"]), help="Starting configuration (default quick).")
+@click.option("--preset", type=click.Choice(["quick", "lab", "paper"]),
+              help="Starting configuration (default quick; lab: one task on one machine in under 2 hours).")
 @click.option("--config", "config_file", type=click.Path(dir_okay=False, exists=True, path_type=Path),
               help="An evolution config TOML to start from.")
 @click.option("--mu", type=click.IntRange(1), help="Parents per generation.")
@@ -79,6 +82,12 @@ class EvolutionDisplay(TrainingsBar):
 @click.option("--threads", type=click.IntRange(1), help="Threads of every training (fixed per run).")
 @click.option("--seed", type=click.IntRange(0), help="Run seed.")
 @click.option("--fresh-seeds", type=click.IntRange(0), help="Final retrainings of best and baseline.")
+@click.option("--inherit/--no-inherit", default=None,
+              help="Warm-start inheritance: offspring start PPO from their parent's policy (not in the paper).")
+@click.option("--inherit-steps", type=click.IntRange(1), help="PPO steps of a warm-started offspring.")
+@click.option("--repeats", type=click.IntRange(1), help="Trainings per body; fitness = their mean gates.")
+@click.option("--init", "init", metavar="random|around:AIRFRAME",
+              help="Initial population: random bodies (the paper) or mutants of an airframe.")
 @click.option("--evaluator", metavar="MODULE:FUNCTION",
               help="Plugin: evaluate an IndividualTask (default: real PPO training + 12 s rollout).")
 @click.option("--hover-test", metavar="MODULE:FUNCTION", help="Plugin: the hover-feasibility test.")
@@ -93,7 +102,8 @@ class EvolutionDisplay(TrainingsBar):
               help="Continue the run in this folder.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics, threads, seed,
-           fresh_seeds, evaluator, hover_test, sets, backend, workers, address, out, resume_dir, quiet):
+           fresh_seeds, inherit, inherit_steps, repeats, init, evaluator, hover_test, sets, backend,
+           workers, address, out, resume_dir, quiet):
     """Evolve bodies for a track: (mu + lambda) ES, each body learning its controller with PPO.
 
     Start with --out RUN; continue a stopped run (Ctrl-C, kill, crash) with --resume RUN.
@@ -104,6 +114,7 @@ def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics,
 
     options = dict(track=track, mu=mu, lambda_=lambda_, generations=generations, steps=steps,
                    physics=physics, threads=threads, seed=seed, fresh_seeds=fresh_seeds,
+                   inherit=inherit, inherit_steps=inherit_steps, repeats=repeats, init=init,
                    evaluator=evaluator, hover_test=hover_test)
     if (out is None) == (resume_dir is None):
         raise ConfigError("give exactly one of --out RUN (a new run) or --resume RUN")
@@ -134,8 +145,10 @@ def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics,
     click.echo(f"best       individual {s['best_individual']}: {s['best_fitness']:g} gates "
                f"(baseline {_g(s['baseline_fitness'])})")
     if fresh["seeds"]:
-        click.echo(f"fresh      best {_g(fresh['best']['mean'])}, baseline {_g(fresh['baseline']['mean'])} "
-                   f"gates (mean of {len(fresh['seeds'])} fresh seeds)")
+        first = fresh["initial_best"]
+        initial = (f", generation-0 best {_g(first['mean'])}" if first["fitness"] else "")
+        click.echo(f"fresh      best {_g(fresh['best']['mean'])}, baseline {_g(fresh['baseline']['mean'])}"
+                   f"{initial} gates (mean of {len(fresh['seeds'])} cold retrainings with fresh seeds)")
     click.echo(f"details    hexsitl runs show {run_dir}")
 
 

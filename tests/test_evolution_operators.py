@@ -111,12 +111,35 @@ def test_tournament_ties_go_to_the_first_drawn_so_tied_members_win_equally():
 
 def test_truncation_keeps_the_best_mu_best_first():
     fitness = [1.0, 7.0, 7.0, 3.0, 9.0, 0.0]
-    assert truncation(fitness, 3).tolist() == [4, 1, 2]
-    assert truncation(fitness, 6).tolist() == [4, 1, 2, 3, 0, 5]
-    # ties: older individuals (smaller ids) survive
-    assert truncation([2.0, 2.0, 2.0], 2, ids=[9, 4, 6]).tolist() == [1, 2]
+    assert truncation(fitness, 3).tolist() == [4, 2, 1]
+    assert truncation(fitness, 6).tolist() == [4, 2, 1, 3, 0, 5]
+    # complete ties: younger individuals (larger ids) survive, so offspring replace equal parents
+    assert truncation([2.0, 2.0, 2.0], 2, ids=[9, 4, 6]).tolist() == [0, 2]
     with pytest.raises(ValueError):
         truncation([1.0], 2)
+
+
+def test_truncation_breaks_gate_ties_with_the_secondary_score_before_age():
+    fitness = [3.0, 3.0, 3.0, 5.0]
+    ids = [1, 2, 3, 4]
+    # the older individual 1 flew farther toward its next gate: it beats the younger 2 and 3
+    assert truncation(fitness, 3, ids, secondary=[12.5, 4.0, 9.0, -3.0]).tolist() == [3, 0, 2]
+    # the primary fitness always dominates the secondary score
+    assert truncation(fitness, 1, ids, secondary=[100.0, 0, 0, -100.0]).tolist() == [3]
+    # a missing secondary (untrained body: None) ranks below any number
+    assert truncation([0.0, 0.0], 1, [7, 8], secondary=[-50.0, None]).tolist() == [0]
+
+
+def test_tournament_breaks_gate_ties_with_the_secondary_score():
+    fitness = np.array([4.0, 4.0, 4.0, 1.0])
+    secondary = np.array([1.0, 7.0, 3.0, 99.0])
+    assert tournament(fitness, ScriptedRng([[0, 2, 1]]), secondary=secondary) == 1
+    assert tournament(fitness, ScriptedRng([[0, 2, 3]]), secondary=secondary) == 2
+    assert tournament(fitness, ScriptedRng([[3, 3, 3]]), secondary=secondary) == 3
+    # equal secondary scores: still the first drawn
+    assert tournament(fitness, ScriptedRng([[2, 0, 1]]), secondary=[5.0, 5.0, 5.0, 0.0]) == 2
+    with pytest.raises(ValueError):
+        tournament(fitness, ScriptedRng([[0, 1, 2]]), secondary=[1.0, 2.0])
 
 
 def test_keyed_seeds_are_stable_and_independent():

@@ -287,7 +287,9 @@ def test_every_knob_is_settable_from_the_cli_and_saved(tmp_path):
     assert s["baseline_fitness"] == pytest.approx(np.mean(s["baseline"]["fitness"]))
     assert s["fresh"] == {"seeds": [], "best": {"individual": s["best_individual"], "fitness": [],
                                                 "mean": None, "trained": []},
-                          "baseline": {"fitness": [], "mean": None, "trained": []}}
+                          "baseline": {"fitness": [], "mean": None, "trained": []},
+                          "initial_best": {"individual": s["best_individual"], "fitness": [],
+                                           "mean": None, "trained": []}}
 
 
 def test_a_run_that_has_not_trained_yet_can_be_inspected(tmp_path):

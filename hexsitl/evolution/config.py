@@ -37,6 +37,7 @@ class Preset(str, Enum):
     """Named starting points for EvolutionConfig; every field stays overridable."""
 
     QUICK = "quick"
+    LAB = "lab"
     PAPER = "paper"
     default = "quick"
 
@@ -130,6 +131,23 @@ class EvolutionConfig:
     dynamics_window: int = 1000
     #: extra TrainConfig fields (PPO knobs), as sorted (name, value) pairs; a table in TOML
     train_options: tuple = ()
+    #: where the search starts: "random" (the paper: hover-feasible random bodies) or
+    #: "around:AIRFRAME" (mutants of a bundled airframe or airframe file, e.g. around:hexacopter)
+    init: str = "random"
+    #: with init around:AIRFRAME, one-gene mutations applied to the airframe per initial body
+    init_mutations: int = 3
+    #: warm-start inheritance (not in the paper): an offspring starts PPO from its parent's
+    #: kept policy and normalisation and trains inherit_steps; initial bodies, the baseline
+    #: and every fresh-seed retraining stay cold (steps)
+    inherit: bool = False
+    #: environment steps of a warm-started offspring's training
+    inherit_steps: int = 2_000_000
+    #: independent trainings per body; fitness = the mean of their gates (fresh-seed
+    #: retrainings are single trainings)
+    repeats: int = 1
+    #: at the end also retrain the best body of generation 0 with the fresh seeds (the test
+    #: that evolution progressed), when it is not the final best body
+    fresh_initial_best: bool = False
     #: plugin: "module:function" taking an IndividualTask and returning an IndividualOutcome
     evaluator: str = DEFAULT_EVALUATOR
     #: plugin: "module:function" with hover(airframe, mode=...) -> result with .feasible
@@ -141,7 +159,7 @@ class EvolutionConfig:
         set_("train_options", _freeze_options(self.train_options))
         ints = dict(mu=1, lambda_=1, generations=0, steps=1, threads=1, tournament_size=1,
                     repair_max_moves=1, max_redraws=1, baseline_replicates=0, fresh_seeds=0,
-                    dynamics_window=1)
+                    dynamics_window=1, init_mutations=1, inherit_steps=1, repeats=1)
         for name, low in ints.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
@@ -164,7 +182,13 @@ class EvolutionConfig:
         if self.hover_mode not in HOVER_MODES:
             raise ConfigError(f"hover_mode must be one of {HOVER_MODES}, got {self.hover_mode!r}")
         if self.preset not in [p.value for p in Preset if p.name != "default"] + ["custom"]:
-            raise ConfigError(f"unknown preset {self.preset!r}; choose quick or paper")
+            raise ConfigError(f"unknown preset {self.preset!r}; choose quick, lab or paper")
+        for name in ("inherit", "fresh_initial_best", "train_infeasible", "crash_means_zero"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if not isinstance(self.init, str) or not (
+                self.init == "random" or (self.init.startswith("around:") and len(self.init) > 7)):
+            raise ConfigError(f"init must be 'random' or 'around:AIRFRAME', got {self.init!r}")
         _check_plugin(self.evaluator, "evaluator")
         _check_plugin(self.hover_test, "hover_test")
         for name in ("track", "baseline"):
@@ -178,10 +202,23 @@ class EvolutionConfig:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in self.train_options}
 
     @property
+    def init_airframe(self) -> str | None:
+        """The airframe of init around:AIRFRAME, else None."""
+        return self.init.split(":", 1)[1] if self.init.startswith("around:") else None
+
+    @property
     def total_trainings(self) -> int:
         """Upper bound of trainings in the run (offspring failing the hover test skip theirs)."""
         return (self.mu + self.baseline_replicates + self.generations * self.lambda_
-                + 2 * self.fresh_seeds)
+                + (3 if self.fresh_initial_best else 2) * self.fresh_seeds)
+
+    @property
+    def total_steps(self) -> int:
+        """Upper bound of environment steps the run trains (before rounding to whole rollouts)."""
+        offspring = self.inherit_steps if self.inherit else self.steps
+        return (self.repeats * ((self.mu + self.baseline_replicates) * self.steps
+                                + self.generations * self.lambda_ * offspring)
+                + (3 if self.fresh_initial_best else 2) * self.fresh_seeds * self.steps)
 
     def replace(self, **changes) -> "EvolutionConfig":
         """A copy with some fields changed (validated again); "lambda" is accepted for lambda_."""
@@ -243,7 +280,7 @@ class EvolutionConfig:
         try:
             p = Preset(preset.value if isinstance(preset, Preset) else str(preset))
         except ValueError:
-            raise ConfigError(f"unknown preset {preset!r}; choose quick or paper") from None
+            raise ConfigError(f"unknown preset {preset!r}; choose quick, lab or paper") from None
         base = PRESETS[p.value]
         return base.replace(**{k: v for k, v in overrides.items() if v is not None})
 
@@ -258,6 +295,13 @@ PRESETS: dict[str, EvolutionConfig] = {
     "quick": EvolutionConfig(preset="quick"),
     "paper": EvolutionConfig(preset="paper", mu=24, lambda_=24, generations=40,
                              steps=250_000_000),
+    # one task on one 2-core machine in under 2 hours (docs/evolution.md, "The lab preset"):
+    # 8 M steps is where the hexacopter learns circle and figure8; the training starts a
+    # quarter of its episodes at the track's start and keeps the best evaluated policy, so
+    # the fitness is what training learned
+    "lab": EvolutionConfig(preset="lab", mu=4, lambda_=4, generations=4, steps=8_000_000,
+                           inherit_steps=2_000_000, fresh_seeds=6, fresh_initial_best=True,
+                           train_options=(("keep_best_every", 1_000_000), ("random_gate", 0.75))),
 }
 
 

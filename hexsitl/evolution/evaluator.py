@@ -54,14 +54,23 @@ def load_plugin(spec: str, what: str = "plugin"):
     return obj
 
 
+#: key of the tie-break score in IndividualOutcome.extra
+SECONDARY = "secondary"
+
+
 def train_and_evaluate(task: IndividualTask) -> IndividualOutcome:
     """The production evaluator: `hexsitl.learning.train` then `evaluate` (gates in 12 s).
 
     The evaluation rollout is deterministic (fixed start, deterministic policy), so one
-    rollout is the fitness.
+    rollout is the fitness. Its return (progress toward the gates minus the rate penalty and
+    the crash penalty) is the secondary score that breaks ties on gates. With
+    `task.repeats` = R > 1 the body is trained R times (folders repeat0..; seeds
+    `task.repeat_seed(r)`): fitness and secondary score are the means, and the policy of the
+    best repeat (gates, then return) is the one kept and inherited. With `task.warm_start`
+    every repeat starts from that policy folder.
 
     Writes model.zip, normalisation.npz, config.toml, airframe.toml, track.toml and
-    episodes.csv into task.out_dir.
+    episodes.csv into task.out_dir (into task.out_dir/repeatK with repeats).
     """
     from hexsitl.learning import TrainConfig, evaluate, train
     from hexsitl.models.airframe import Airframe
@@ -69,24 +78,38 @@ def train_and_evaluate(task: IndividualTask) -> IndividualOutcome:
 
     airframe = Airframe.from_genome(task.genome_array(), task.propeller, name=task.name)
     track = Track.from_dict(_toml.loads(task.track_toml), source=f"{task.key} track")
-    config = TrainConfig(**task.train_config_kwargs())
-    t0 = time.perf_counter()
-    result = train(airframe, track, config, task.out_dir)
-    t1 = time.perf_counter()
-    ev = evaluate(result.out_dir, track, crash_means_zero=task.crash_means_zero)
-    t2 = time.perf_counter()
+    base = TrainConfig(**task.train_config_kwargs())
+    runs = []
+    for r in range(task.repeats):
+        out = Path(task.out_dir) if task.repeats == 1 else Path(task.out_dir) / f"repeat{r}"
+        t0 = time.perf_counter()
+        result = train(airframe, track, base.replace(seed=task.repeat_seed(r)), out,
+                       init_from=task.warm_start)
+        t1 = time.perf_counter()
+        ev = evaluate(result.out_dir, track, crash_means_zero=task.crash_means_zero)
+        runs.append((result, ev, float(result.seconds if result.seconds else t1 - t0),
+                     time.perf_counter() - t1))
+    best = max(range(len(runs)), key=lambda i: (runs[i][1].gates, runs[i][1].episode_return))
+    result, ev, _, _ = runs[best]
     out = Path(result.out_dir)
+    extra = {"crash": ev.crash, "episode_return": float(ev.episode_return), "eval_steps": int(ev.steps),
+             SECONDARY: float(np.mean([e.episode_return for _, e, _, _ in runs])),
+             "warm_start": task.warm_start is not None, "warm_from": task.warm_from}
+    if task.repeats > 1:
+        extra["repeats"] = [{"seed": task.repeat_seed(i), "gates": int(e.gates),
+                             "episode_return": float(e.episode_return), "steps": int(res.steps)}
+                            for i, (res, e, _, _) in enumerate(runs)]
+        extra["kept_repeat"] = best
     return IndividualOutcome(
-        fitness=float(ev.gates), gates=int(ev.gates),
+        fitness=float(np.mean([e.gates for _, e, _, _ in runs])), gates=int(ev.gates),
         lap_time=None if ev.lap_time is None else float(ev.lap_time),
         max_reward=None if ev.max_reward is None else float(ev.max_reward),
-        crashed=bool(ev.crashed), steps=int(result.steps),
-        train_seconds=float(result.seconds if result.seconds else t1 - t0), eval_seconds=t2 - t1,
+        crashed=bool(ev.crashed), steps=int(sum(res.steps for res, _, _, _ in runs)),
+        train_seconds=float(sum(r[2] for r in runs)), eval_seconds=float(sum(r[3] for r in runs)),
         episode_rewards=np.asarray(result.episode_rewards, dtype=float),
         episode_steps=np.asarray(result.episode_steps, dtype=np.int64),
         model_path=str(out / "model.zip"), normalisation_path=str(out / "normalisation.npz"),
-        extra={"crash": ev.crash, "episode_return": float(ev.episode_return),
-               "eval_steps": int(ev.steps)})
+        extra=extra)
 
 
 def set_thread_count(threads: int) -> None:
@@ -199,5 +222,5 @@ def _finite(x) -> bool:
         return False
 
 
-__all__ = ["clean_dir", "load_plugin", "run_task", "set_thread_count", "train_and_evaluate",
+__all__ = ["SECONDARY", "clean_dir", "load_plugin", "run_task", "set_thread_count", "train_and_evaluate",
            "unpack_artefacts"]

@@ -66,44 +66,60 @@ def mutate(genome: np.ndarray, rng: np.random.Generator, sigma: float = 0.05) ->
     return g, Mutation(arm, GENES[gene], old, new)
 
 
-def _rank_order(fitness: np.ndarray, ids: np.ndarray) -> np.ndarray:
-    """Indices sorting by fitness descending, then id ascending (older individuals win ties)."""
-    return np.lexsort((ids, -fitness))
+def _scores(fitness, secondary) -> tuple[np.ndarray, np.ndarray]:
+    """(primary, secondary) as float arrays; a missing secondary (None, NaN) ranks lowest."""
+    f = np.asarray(fitness, dtype=float)
+    if secondary is None:
+        return f, np.zeros_like(f)
+    s = np.array([np.nan if v is None else v for v in np.asarray(secondary, dtype=object).reshape(-1)],
+                 dtype=float)
+    if s.shape != f.shape:
+        raise ValueError(f"{s.size} secondary scores for {f.size} fitness values")
+    return f, np.where(np.isfinite(s), s, -np.inf)
 
 
-def tournament(fitness, rng: np.random.Generator, size: int = 3) -> int:
+def tournament(fitness, rng: np.random.Generator, size: int = 3, secondary=None) -> int:
     """Tournament selection with replacement: draw `size` members uniformly, keep the fittest.
 
-    A tie goes to the member drawn first, so tied members win equally often. Integer gate
-    counts tie often; an age tie-break would hand the oldest of them every tied tournament.
+    Fittest means most gates (the paper's fitness), then the higher secondary score (the
+    evaluation flight's return: continuous progress along the track, see docs/evolution.md).
+    A tie on both goes to the member drawn first, so tied members win equally often; an age
+    tie-break would hand the oldest of them every tied tournament.
 
     Args:
         fitness: (mu,) fitness of the population.
         rng: random stream.
         size: tournament size (paper 3); members are drawn with replacement.
+        secondary: (mu,) tie-break scores, or None (ties go to the first drawn).
     Returns:
         Index into `fitness` of the winner.
     """
-    f = np.asarray(fitness, dtype=float)
+    f, s = _scores(fitness, secondary)
     drawn = rng.integers(f.size, size=size)
-    return int(drawn[int(np.argmax(f[drawn]))])  # argmax: the first of the maxima
+    order = np.lexsort((np.arange(size), -s[drawn], -f[drawn]))  # last key is the primary one
+    return int(drawn[order[0]])
 
 
-def truncation(fitness, mu: int, ids=None) -> np.ndarray:
+def truncation(fitness, mu: int, ids=None, secondary=None) -> np.ndarray:
     """Truncation survival: the `mu` fittest of parents + offspring, best first.
+
+    Ranked by fitness, then the secondary score, then the younger individual (larger id):
+    on a complete tie an offspring replaces its equal, so the search drifts over plateaus
+    instead of keeping the oldest bodies forever.
 
     Args:
         fitness: (k,) fitness of the candidates (k >= mu).
         mu: survivors.
-        ids: (k,) individual ids breaking ties (smaller, i.e. older, wins); default the index.
+        ids: (k,) individual ids breaking the last ties (larger, i.e. younger, wins); default the index.
+        secondary: (k,) tie-break scores, or None.
     Returns:
         (mu,) indices into `fitness`, sorted best first.
     """
-    f = np.asarray(fitness, dtype=float)
+    f, s = _scores(fitness, secondary)
     idx = np.arange(f.size) if ids is None else np.asarray(ids)
     if mu > f.size:
         raise ValueError(f"cannot keep {mu} of {f.size} candidates")
-    return _rank_order(f, idx)[:mu]
+    return np.lexsort((-idx, -s, -f))[:mu]
 
 
 __all__ = ["GeneChange", "Mutation", "mutate", "tournament", "truncation"]

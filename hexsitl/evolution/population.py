@@ -60,8 +60,44 @@ def hover_check(airframe: Airframe, hover_fn, mode: str) -> tuple[bool, dict]:
     return feasible, data
 
 
-def draw_initial(config: EvolutionConfig, slot: int, hover_fn) -> Body:
-    """Initial individual `slot`: random genomes, repaired, until one passes the hover test.
+def init_genome(config: EvolutionConfig) -> np.ndarray | None:
+    """The genome (n, 6) that init around:AIRFRAME starts from, else None.
+
+    Raises:
+        ConfigError: its arm count or propeller differs from the run's.
+    """
+    name = config.init_airframe
+    if name is None:
+        return None
+    from hexsitl.errors import ConfigError
+
+    airframe = Airframe.load(name)
+    if airframe.genome.shape[0] != config.n_arms:
+        raise ConfigError(f"init {config.init}: the airframe has {airframe.genome.shape[0]} arms, "
+                          f"the run n_arms = {config.n_arms}")
+    if airframe.propeller.name != config.propeller:
+        raise ConfigError(f"init {config.init}: the airframe's propeller is {airframe.propeller.name!r}, "
+                          f"the run's {config.propeller!r}")
+    return np.array(airframe.genome, dtype=float)
+
+
+def _initial_candidate(config: EvolutionConfig, rng: np.random.Generator, start) -> tuple[np.ndarray, list]:
+    """A random genome, or `start` after config.init_mutations one-gene mutations (and their records)."""
+    if start is None:
+        return random_genome(rng, config.n_arms), []
+    g, changes = np.array(start, dtype=float), []
+    for _ in range(config.init_mutations):
+        g, m = mutate(g, rng, config.mutation_sigma)
+        changes.append(m.to_dict())
+    return g, changes
+
+
+def draw_initial(config: EvolutionConfig, slot: int, hover_fn, start=None) -> Body:
+    """Initial individual `slot`: candidates, repaired, until one passes the hover test.
+
+    A candidate is a uniformly random genome (init "random", the paper), or with init
+    around:AIRFRAME the airframe's genome `start` after `config.init_mutations` one-gene
+    mutations (their records are the Body's mutation, as {"mutations": [...]}).
 
     Raises:
         HoverError: no feasible body within config.max_redraws draws.
@@ -69,26 +105,30 @@ def draw_initial(config: EvolutionConfig, slot: int, hover_fn) -> Body:
     diameter = get_propeller(config.propeller).diameter
     for attempt in range(config.max_redraws):
         rng = rng_for(config.seed, Stream.INITIAL, slot, attempt)
-        fixed = repair(random_genome(rng, config.n_arms), diameter, config.repair_max_moves)
+        candidate, changes = _initial_candidate(config, rng, start)
+        fixed = repair(candidate, diameter, config.repair_max_moves)
         if fixed is None:
             continue
         airframe = Airframe.from_genome(fixed.genome, config.propeller)
         feasible, hover = hover_check(airframe, hover_fn, config.hover_mode)
         if feasible:
-            return Body(np.array(fixed.genome), None, attempt + 1, None,
+            return Body(np.array(fixed.genome), None, attempt + 1,
+                        {"mutations": changes} if start is not None else None,
                         tuple(m.to_dict() for m in fixed.moves), True, hover)
-    raise HoverError(f"no hover-feasible random body among {config.max_redraws} draws for "
+    what = "random body" if start is None else f"mutant of {config.init_airframe}"
+    raise HoverError(f"no hover-feasible {what} among {config.max_redraws} draws for "
                      f"initial slot {slot} (raise max_redraws or change hover_mode)")
 
 
 def breed(config: EvolutionConfig, generation: int, slot: int, parent_ids, parent_genomes,
-          parent_fitness, hover_fn) -> Body:
+          parent_fitness, hover_fn, parent_secondary=None) -> Body:
     """Offspring `slot` of `generation`: tournament, one-gene mutation, repair, hover test.
 
     Args:
         parent_ids: (mu,) ids of the parent population.
         parent_genomes: (mu, n, 6) their genomes.
         parent_fitness: (mu,) their fitness.
+        parent_secondary: (mu,) their tie-break scores (None: ties go to the first drawn).
     Raises:
         AirframeError: no repairable mutation within config.max_redraws draws.
     """
@@ -97,7 +137,7 @@ def breed(config: EvolutionConfig, generation: int, slot: int, parent_ids, paren
     diameter = get_propeller(config.propeller).diameter
     for attempt in range(config.max_redraws):
         rng = rng_for(config.seed, Stream.BREED, generation, slot, attempt)
-        winner = tournament(parent_fitness, rng, config.tournament_size)
+        winner = tournament(parent_fitness, rng, config.tournament_size, parent_secondary)
         child, mutation = mutate(genomes[winner], rng, config.mutation_sigma)
         fixed = repair(child, diameter, config.repair_max_moves)
         if fixed is None:
@@ -120,4 +160,4 @@ def individual_id(config: EvolutionConfig, generation: int, slot: int) -> int:
     return config.mu + (generation - 1) * config.lambda_ + slot
 
 
-__all__ = ["Body", "breed", "draw_initial", "hover_check", "individual_id"]
+__all__ = ["Body", "breed", "draw_initial", "hover_check", "individual_id", "init_genome"]

@@ -34,6 +34,9 @@ def _individual(rec, training) -> dict:
         "steps": None if t is None else t.steps, "novelty": rec.novelty,
         "mutation": rec.mutation, "repair_moves": len(rec.repair),
         "dynamics": None if t is None else t.dynamics, "out_dir": None if t is None else t.out_dir,
+        "secondary": None if t is None else (t.extra or {}).get("secondary"),
+        "warm_start": None if t is None else bool((t.extra or {}).get("warm_start", False)),
+        "warm_from": None if t is None else (t.extra or {}).get("warm_from"),
     }
 
 
@@ -65,6 +68,7 @@ def summarise(run_dir, timings: bool = False) -> dict:
         individuals = [_individual(r, by_key.get(f"ind/{r.id:05d}")) for r in store.individuals()]
         last = gens[-1] if gens else None
         best = None if last is None else next(i for i in individuals if i["id"] == last.population[0])
+        first = None if not gens else next(i for i in individuals if i["id"] == gens[0].population[0])
         baseline = store.meta("baseline")
         base_fit = [t.fitness for t in trainings if t.kind == TaskKind.BASELINE.value]
 
@@ -96,6 +100,8 @@ def summarise(run_dir, timings: bool = False) -> dict:
                 "seeds": [derive_seed(cfg.seed, Stream.FRESH, k) for k in range(cfg.fresh_seeds)],
                 "best": {"individual": None if best is None else best["id"], **fresh(TaskKind.FRESH_BEST)},
                 "baseline": fresh(TaskKind.FRESH_BASELINE),
+                "initial_best": {"individual": None if first is None else first["id"],
+                                 **fresh(TaskKind.FRESH_FIRST)},
             },
         }
         if timings:

@@ -2,11 +2,14 @@
 
 The loop is a pure function of the configuration and the records already in the store:
 
-1. generation 0: mu hover-feasible random bodies, trained, plus the baseline trainings;
+1. generation 0: mu hover-feasible bodies (random, or mutants of a given airframe), trained,
+   plus the baseline trainings;
 2. generation g = 1..G: lambda offspring bred from the population of g-1 (tournament,
-   mutation, repair), trained (or fitness 0 untrained when they fail the hover test), then
-   truncation of parents + offspring to the mu best;
-3. the best body of the last population and the baseline, each retrained with K fresh seeds.
+   mutation, repair), trained (or fitness 0 untrained when they fail the hover test; with
+   inheritance warm from the parent's kept policy), then truncation of parents + offspring
+   to the mu best (ties on gates broken by the evaluation flight's return);
+3. the best body of the last population and the baseline (and, with fresh_initial_best, the
+   best body of generation 0), each retrained from scratch with K fresh seeds.
 
 Bodies of a generation are written in one transaction before training; each training result
 is written in one transaction after its artefact folder is complete; a generation's
@@ -31,7 +34,8 @@ from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, Executi
 from hexsitl.evolution.evaluator import load_plugin
 from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.operators import truncation
-from hexsitl.evolution.population import breed, draw_initial, individual_id
+from hexsitl.evolution.evaluator import SECONDARY
+from hexsitl.evolution.population import breed, draw_initial, individual_id, init_genome
 from hexsitl.evolution.records import GenerationRecord
 from hexsitl.evolution.seeds import Stream, derive_seed
 from hexsitl.evolution.store import RunStore, now, store_path
@@ -66,6 +70,7 @@ def _preflight(config: EvolutionConfig) -> None:
     """Fail early: plugins importable, and the real trainer present with valid options."""
     load_plugin(config.evaluator, "evaluator")
     load_plugin(config.hover_test, "hover test")
+    init_genome(config)  # the airframe of init around:AIRFRAME loads and fits the run
     if config.evaluator == DEFAULT_EVALUATOR:
         from hexsitl.learning import TrainConfig
 
@@ -126,24 +131,54 @@ class _Loop:
 
     # ---- tasks ---------------------------------------------------------------------------
     def task(self, kind: TaskKind, key: str, genome, individual: int | None, seed: int,
-             propeller: str, name: str) -> IndividualTask:
+             propeller: str, name: str, warm: tuple[str, str] | None = None) -> IndividualTask:
+        """One training. Fresh-seed retrainings are single cold trainings at the cold budget;
+        the others train `repeats` times, warm ones (warm = (parent key, its policy folder))
+        for inherit_steps."""
         cfg = self.cfg
+        fresh = kind in (TaskKind.FRESH_BEST, TaskKind.FRESH_BASELINE, TaskKind.FRESH_FIRST)
         return IndividualTask(
             key=key, kind=kind.value, individual=individual,
             genome=tuple(tuple(float(v) for v in arm) for arm in np.asarray(genome)),
-            propeller=propeller, name=name, seed=seed, steps=cfg.steps, physics=cfg.physics,
-            threads=cfg.threads, track_toml=self.track_toml, out_dir=str(self.run_dir / key),
-            train_options=cfg.train_options, crash_means_zero=cfg.crash_means_zero)
+            propeller=propeller, name=name, seed=seed,
+            steps=cfg.inherit_steps if warm else cfg.steps, physics=cfg.physics,
+            threads=cfg.threads, track_toml=self.track_toml, out_dir=str(self.run_dir.resolve() / key),
+            train_options=cfg.train_options, crash_means_zero=cfg.crash_means_zero,
+            repeats=1 if fresh else cfg.repeats,
+            warm_from=warm[0] if warm else None, warm_start=warm[1] if warm else None)
+
+    def warm_source(self, rec) -> tuple[str, str] | None:
+        """(parent's training key, its kept policy folder) for an inheriting offspring, else None.
+
+        None also when the parent has no policy (it failed the hover test, fitness 0): the
+        child then trains cold at the cold budget.
+        """
+        if not self.cfg.inherit or rec.parent is None:
+            return None
+        key = f"ind/{rec.parent:05d}"
+        parent = self.trainings_by_key().get(key)
+        if parent is None or not parent.trained or parent.model_path is None:
+            return None
+        return key, str(self.run_dir.resolve() / Path(parent.model_path).parent)
+
+    def trainings_by_key(self) -> dict:
+        return {t.key: t for t in self.store.trainings()}
 
     def individual_task(self, rec) -> IndividualTask:
         return self.task(TaskKind.INDIVIDUAL, f"ind/{rec.id:05d}", rec.genome, rec.id,
                          derive_seed(self.cfg.seed, Stream.TRAIN, rec.id), self.cfg.propeller,
-                         f"ind{rec.id:05d}")
+                         f"ind{rec.id:05d}", self.warm_source(rec))
 
     def baseline_task(self, kind: TaskKind, replicate: int, stream: Stream) -> IndividualTask:
         b = self.baseline
         return self.task(kind, f"{kind.value}/{replicate}", b["genome"], None,
                          derive_seed(self.cfg.seed, stream, replicate), b["propeller"], b["name"])
+
+    def scores(self) -> tuple[dict, dict]:
+        """({individual: fitness}, {individual: secondary score or None}) of every recorded body."""
+        rows = self.store.trainings(TaskKind.INDIVIDUAL.value)
+        return ({t.individual: t.fitness for t in rows},
+                {t.individual: (t.extra or {}).get(SECONDARY) for t in rows})
 
     def train(self, tasks: list[IndividualTask], untrained: list[IndividualTask] = ()) -> None:
         """Record the fitness-0 verdicts, then run the tasks not yet recorded."""
@@ -157,7 +192,8 @@ class _Loop:
         if not todo:
             return
         for task, finished in self.backend.run(todo):
-            self.store.add_training(task, finished, Path(task.out_dir).relative_to(self.run_dir).as_posix())
+            self.store.add_training(task, finished,
+                                    Path(task.out_dir).relative_to(self.run_dir.resolve()).as_posix())
             self.done += 1
             self.report(task.key)
 
@@ -173,13 +209,16 @@ class _Loop:
             raise RunStoreError(f"{self.store.path}: generation {generation} holds {len(existing)} "
                                 f"of {count} bodies")
         if parents is None:
-            made = [draw_initial(cfg, slot, self.hover_fn) for slot in range(count)]
+            start = init_genome(cfg)
+            made = [draw_initial(cfg, slot, self.hover_fn, start) for slot in range(count)]
             reference = [b.genome for b in made]
         else:
             by_id = {r.id: r for r in self.store.individuals()}
             genomes = [by_id[i].genome for i in parents.population]
+            _, secondary = self.scores()
             made = [breed(cfg, generation, slot, parents.population, genomes, parents.fitness,
-                          self.hover_fn) for slot in range(count)]
+                          self.hover_fn, [secondary.get(i) for i in parents.population])
+                    for slot in range(count)]
             reference = genomes
         d_max = float(_max_distance(reference))
         rows = [(individual_id(cfg, generation, slot), slot, b, novelty(b.genome, reference, d_max=d_max))
@@ -197,10 +236,10 @@ class _Loop:
             tasks += [self.baseline_task(TaskKind.BASELINE, r, Stream.BASELINE)
                       for r in range(self.cfg.baseline_replicates)]
         self.train(tasks, skipped)
-        fitness = {t.individual: t.fitness for t in self.store.trainings(TaskKind.INDIVIDUAL.value)}
+        fitness, secondary = self.scores()
         ids = list(parents.population if parents else ()) + [b.id for b in bodies]
         f = np.array([fitness[i] for i in ids])
-        keep = truncation(f, self.cfg.mu, np.array(ids))
+        keep = truncation(f, self.cfg.mu, np.array(ids), [secondary.get(i) for i in ids])
         population = tuple(int(ids[k]) for k in keep)
         by_id = {r.id: r for r in self.store.individuals()}
         rec = GenerationRecord(
@@ -213,25 +252,37 @@ class _Loop:
         self.report()
         return rec
 
-    def run_fresh(self, final: GenerationRecord) -> None:
+    def run_fresh(self, final: GenerationRecord, first: GenerationRecord) -> None:
+        """Cold retrainings with the fresh seeds: the final best body, the baseline and (with
+        fresh_initial_best, when it is another body) the best body of generation 0."""
         self.phase, k = "fresh", self.cfg.fresh_seeds
-        best = next(r for r in self.store.individuals() if r.id == final.population[0])
-        best_tasks = [self.task(TaskKind.FRESH_BEST, f"{TaskKind.FRESH_BEST.value}/{r}", best.genome,
-                                best.id, derive_seed(self.cfg.seed, Stream.FRESH, r),
-                                self.cfg.propeller, f"ind{best.id:05d}") for r in range(k)]
-        base_tasks = [self.baseline_task(TaskKind.FRESH_BASELINE, r, Stream.FRESH) for r in range(k)]
-        if best.feasible or self.cfg.train_infeasible:
-            self.train(best_tasks + base_tasks)
-        else:
-            self.train(base_tasks, best_tasks)
+        by_id = {r.id: r for r in self.store.individuals()}
+
+        def body_tasks(kind: TaskKind, rec):
+            return [self.task(kind, f"{kind.value}/{r}", rec.genome, rec.id,
+                              derive_seed(self.cfg.seed, Stream.FRESH, r), self.cfg.propeller,
+                              f"ind{rec.id:05d}") for r in range(k)]
+
+        trainable = lambda rec: rec.feasible or self.cfg.train_infeasible  # noqa: E731
+        best = by_id[final.population[0]]
+        groups = [(best, body_tasks(TaskKind.FRESH_BEST, best))]
+        initial = by_id[first.population[0]]
+        if self.cfg.fresh_initial_best and initial.id != best.id:
+            groups.append((initial, body_tasks(TaskKind.FRESH_FIRST, initial)))
+        tasks = [self.baseline_task(TaskKind.FRESH_BASELINE, r, Stream.FRESH) for r in range(k)]
+        untrained = []
+        for rec, group in groups:
+            (tasks if trainable(rec) else untrained).extend(group)
+        self.train(tasks, untrained)
 
     def drive(self) -> None:
         done = {g.generation: g for g in self.store.generations()}
-        previous = None
+        previous = first = None
         for generation in range(self.cfg.generations + 1):
             self.phase = "initial" if generation == 0 else "generation"
             previous = done.get(generation) or self.run_generation(generation, previous)
-        self.run_fresh(previous)
+            first = first or previous
+        self.run_fresh(previous, first)
         self.phase = "finished"
         self.store.set_meta("status", "finished")
         self.report()

@@ -20,6 +20,7 @@ class Stream(IntEnum):
     TRAIN = 3  #: keys (individual id,): the training seed of an individual
     BASELINE = 4  #: keys (replicate,): the training seed of a baseline training
     FRESH = 5  #: keys (replicate,): the fresh seeds of the final retrainings
+    REPEAT = 6  #: first key the task's seed, then (repeat,): repeats 1.. of one training
 
 
 def seed_sequence(run_seed: int, stream: Stream, *keys: int) -> np.random.SeedSequence:

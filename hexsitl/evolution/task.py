@@ -21,6 +21,7 @@ class TaskKind(str, Enum):
     BASELINE = "baseline"  #: the standard body, same budget, during the run
     FRESH_BEST = "fresh-best"  #: the best body retrained from scratch with a fresh seed
     FRESH_BASELINE = "fresh-baseline"  #: the baseline retrained with the same fresh seed
+    FRESH_FIRST = "fresh-first"  #: the best body of generation 0 retrained with the same fresh seed
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,10 @@ class IndividualTask:
         out_dir: empty folder the training writes its artefacts into.
         train_options: extra TrainConfig fields as (name, value) pairs.
         crash_means_zero: a crash scores 0 gates (the public code's rule).
+        repeats: independent trainings of the body (seeds: `repeat_seed`); the fitness is
+            the mean of their gates, the kept policy the best of them.
+        warm_start: a trained policy folder to start PPO from (inheritance), or None (cold).
+        warm_from: the run key of the training that folder belongs to (e.g. "ind/00003").
     """
 
     key: str
@@ -58,6 +63,17 @@ class IndividualTask:
     out_dir: str
     train_options: tuple = ()
     crash_means_zero: bool = False
+    repeats: int = 1
+    warm_start: str | None = None
+    warm_from: str | None = None
+
+    def repeat_seed(self, repeat: int) -> int:
+        """Training seed of repeat `repeat` (repeat 0 uses the task's own seed)."""
+        if repeat == 0:
+            return self.seed
+        from hexsitl.evolution.seeds import Stream, derive_seed
+
+        return derive_seed(self.seed, Stream.REPEAT, repeat)
 
     def genome_array(self) -> np.ndarray:
         """The genome as a (n, 6) float64 array."""
@@ -75,7 +91,8 @@ class IndividualOutcome:
     """What an evaluator returns for one task.
 
     Attributes:
-        fitness: gates passed in the evaluation rollout (the paper's fitness).
+        fitness: gates passed in the evaluation rollout (the paper's fitness); with
+            repeats, their mean.
         gates: gates passed.
         lap_time: s, None when no lap was completed.
         max_reward: best training-episode return (None if unknown).
@@ -85,7 +102,9 @@ class IndividualOutcome:
         episode_rewards: (T,) training episode returns in the order the episodes ended.
         episode_steps: (T,) env step at which each training episode ended.
         model_path, normalisation_path: artefact files (inside the task's out_dir) or None.
-        extra: JSON-ready evaluator-specific details.
+        extra: JSON-ready evaluator-specific details. The production evaluator puts the
+            tie-break score there as "secondary" (the evaluation flight's return, mean over
+            repeats; see hexsitl.evolution.operators).
     """
 
     fitness: float

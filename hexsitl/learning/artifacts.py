@@ -23,12 +23,17 @@ EPISODE_FIELDS = ("step", "return", "length", "gates", "laps", "lap_time", "cras
 
 @dataclass(frozen=True)
 class Normalisation:
-    """Observation normalisation: clip((obs - mean) / sqrt(var + eps), -clip, clip)."""
+    """Observation normalisation: clip((obs - mean) / sqrt(var + eps), -clip, clip).
+
+    count: observations the running statistics were estimated from (what a warm-started
+    training continues from); 0 when unknown (files written before it was saved).
+    """
 
     mean: np.ndarray
     var: np.ndarray
     clip: float = 10.0
     eps: float = 1e-8
+    count: float = 0.0
 
     def apply(self, obs: np.ndarray) -> np.ndarray:
         return np.clip((obs - self.mean) / np.sqrt(self.var + self.eps), -self.clip, self.clip)
@@ -38,12 +43,13 @@ class Normalisation:
         return cls(np.zeros(size), np.ones(size) - 1e-8, clip=np.inf, eps=1e-8)
 
     def save(self, path) -> None:
-        np.savez(path, mean=self.mean, var=self.var, clip=self.clip, eps=self.eps)
+        np.savez(path, mean=self.mean, var=self.var, clip=self.clip, eps=self.eps, count=self.count)
 
     @classmethod
     def load(cls, path) -> "Normalisation":
         with np.load(path) as f:
-            return cls(f["mean"], f["var"], float(f["clip"]), float(f["eps"]))
+            count = float(f["count"]) if "count" in f.files else 0.0
+            return cls(f["mean"], f["var"], float(f["clip"]), float(f["eps"]), count)
 
 
 def write_episodes(path, episodes: list[dict]) -> None:

@@ -33,6 +33,9 @@ class TrainConfig:
         normalize_obs: running observation normalisation (folded into ONNX exports).
         start_random: start randomisation during training (before random gates, as the public
             code trained); None = the env's physics default (off paper, on realistic).
+        random_gate: with start_random, the probability that an episode starts before a
+            random gate (the public code's 1.0); otherwise it starts at the track's start,
+            where the fitness flight starts (evolution's lab preset: 0.75).
         bounds_margin: (m) x, y, z widening of the out-of-bounds box during training only (the
             room the public code's current tracks give); evaluation uses the track's bounds.
         threads: torch threads (set per training; evolution workers use 1).
@@ -65,6 +68,7 @@ class TrainConfig:
     hover_bias: bool = False
     normalize_obs: bool = True
     start_random: bool | None = True
+    random_gate: float = 1.0
     bounds_margin: tuple[float, float, float] = (2.0, 2.0, 4.5)
     threads: int = 1
     keep_best_every: int | None = None
@@ -84,6 +88,8 @@ class TrainConfig:
             # SB3 warns and truncates; we refuse so runs stay reproducible and exact.
             raise ConfigError(f"n_envs * n_steps ({self.n_envs * self.n_steps}) must be a multiple "
                               f"of batch_size ({self.batch_size})")
+        if not 0.0 <= float(self.random_gate) <= 1.0:
+            raise ConfigError(f"random_gate must be a probability in [0, 1], got {self.random_gate!r}")
         if self.threads < 1:
             raise ConfigError("threads must be at least 1")
         if self.keep_best_every is not None and self.keep_best_every < 1:

@@ -35,7 +35,8 @@ class TrainResult:
 
 def env_config_for(config: TrainConfig) -> EnvConfig:
     """The EnvConfig a training config implies."""
-    return EnvConfig(physics=PhysicsConfig(config.physics), start=StartConfig(enabled=config.start_random),
+    start = StartConfig(enabled=config.start_random, random_gate=float(config.random_gate))
+    return EnvConfig(physics=PhysicsConfig(config.physics), start=start,
                      bounds_margin=config.bounds_margin)
 
 
@@ -105,8 +106,45 @@ def _callback(config: TrainConfig, venv, progress):
     return Budget()
 
 
-def train(airframe, track, config: TrainConfig, out_dir, progress=None, callbacks=()) -> TrainResult:
-    """Train PPO from scratch for `airframe` on `track`; write the training folder `out_dir`.
+def warm_start(model, venv, source) -> dict:
+    """Load a trained policy folder's weights and observation normalisation into `model`/`venv`.
+
+    The policy and value networks (and the Gaussian's log std) take the source's weights; the
+    running normalisation takes its mean, variance and count, so it goes on from where the
+    source's training left it. The optimiser starts fresh. Observation and action sizes must
+    match (same rotor count). Returns {"source": path, "count": normalisation count}.
+
+    Raises:
+        TrainingError: the folder is not a policy folder, or its shapes differ.
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    from hexsitl.errors import TrainingError
+
+    source = art.check_run_dir(source)
+    parent = PPO.load(source / art.MODEL, device="cpu")
+    theirs, ours = parent.policy.state_dict(), model.policy.state_dict()
+    if set(theirs) != set(ours) or any(theirs[k].shape != ours[k].shape for k in ours):
+        raise TrainingError(f"{source}: its policy's shapes differ from this body's "
+                            f"(observation {parent.observation_space.shape}, action {parent.action_space.shape})")
+    with torch.no_grad():
+        model.policy.load_state_dict(theirs)
+    count = 0.0
+    norm_path = source / art.NORMALISATION
+    if hasattr(venv, "obs_rms") and norm_path.is_file():
+        norm = art.Normalisation.load(norm_path)
+        if norm.mean.shape != venv.obs_rms.mean.shape:
+            raise TrainingError(f"{source}: normalisation of size {norm.mean.size}, this env observes "
+                                f"{venv.obs_rms.mean.size}")
+        count = norm.count if norm.count > 0 else 1.0e6
+        venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = norm.mean.copy(), norm.var.copy(), count
+    return {"source": str(source), "count": float(count)}
+
+
+def train(airframe, track, config: TrainConfig, out_dir, progress=None, callbacks=(),
+          init_from=None) -> TrainResult:
+    """Train PPO for `airframe` on `track` (from scratch, or warm from `init_from`); write `out_dir`.
 
     Args:
         airframe: Airframe or bundled name/path. track: Track or bundled name/path.
@@ -115,6 +153,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
             airframe.toml, track.toml, episodes.csv, summary.json.
         progress: optional callable(steps_done, steps_total | None, mean_gates, mean_return).
         callbacks: extra SB3 callbacks (e.g. benchmarks evaluating checkpoints).
+        init_from: a trained policy folder to start from (its weights and normalisation, see
+            `warm_start`; evolution's inheritance); None trains from scratch.
     The step budget is rounded up to whole rollouts (n_envs * n_steps). With the same seed,
     thread count, machine and step budget the result is identical.
     """
@@ -141,7 +181,10 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
                             gamma=config.gamma) if config.normalize_obs else raw
         venv.seed(config.seed)
         model = build_ppo(config, venv)
-        if config.hover_bias:
+        warm = None
+        if init_from is not None:
+            warm = warm_start(model, venv, init_from)
+        elif config.hover_bias:
             _bias_to_hover(model, airframe)
         budget = config.steps if config.steps is not None else 10**12
         keeper = None
@@ -159,7 +202,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
 
     model.save(out_dir / art.MODEL)
     if config.normalize_obs:
-        norm = art.Normalisation(venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), venv.clip_obs, venv.epsilon)
+        norm = art.Normalisation(venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), venv.clip_obs, venv.epsilon,
+                                 float(venv.obs_rms.count))
     else:
         norm = art.Normalisation.identity(core.obs_size)
     norm.save(out_dir / art.NORMALISATION)
@@ -172,6 +216,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
                "episodes": len(raw.episodes), "seed": config.seed, "physics": config.physics}
     if keeper is not None:
         summary["checkpoints"], summary["kept"] = keeper.records, kept
+    if warm is not None:
+        summary["warm_start"] = warm
     (out_dir / art.SUMMARY).write_text(json.dumps(summary, indent=2))
     eps = raw.episodes
     return TrainResult(out_dir, steps, seconds,
