@@ -71,3 +71,30 @@ def test_execution_config():
         ExecutionConfig(address="auto")
     with pytest.raises(ConfigError, match="unknown backend"):
         ExecutionConfig(backend="slurm")
+
+
+def test_the_lab_preset_is_sized_from_the_measurements_in_the_docs():
+    from hexsitl.evolution.config import EvolutionConfig
+
+    lab = EvolutionConfig.preset_config("lab")
+    assert (lab.preset, lab.mu, lab.lambda_, lab.generations) == ("lab", 4, 4, 4)
+    assert (lab.steps, lab.inherit_steps, lab.fresh_seeds, lab.fresh_initial_best) == (8_000_000, 2_000_000, 6, True)
+    assert lab.train_options_dict == {"keep_best_every": 1_000_000, "random_gate": 0.75}
+    assert not lab.inherit and lab.init == "random"  # the paper's method unless asked
+    assert lab.total_trainings == 4 + 1 + 16 + 18
+    assert lab.total_steps == (4 + 1 + 16 + 18) * 8_000_000
+    warm = lab.replace(inherit=True)
+    assert warm.total_steps == (4 + 1 + 18) * 8_000_000 + 16 * 2_000_000
+    assert EvolutionConfig.from_dict(warm.to_dict()) == warm
+
+
+def test_new_fields_are_validated():
+    import pytest
+
+    from hexsitl.errors import ConfigError
+    from hexsitl.evolution.config import EvolutionConfig
+
+    for bad in (dict(inherit="yes"), dict(inherit_steps=0), dict(repeats=0), dict(init="around:"),
+                dict(init="hexacopter"), dict(init_mutations=0), dict(fresh_initial_best=1)):
+        with pytest.raises(ConfigError):
+            EvolutionConfig(**bad)

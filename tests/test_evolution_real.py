@@ -46,3 +46,46 @@ def test_real_training_evolution_exports_an_evaluable_best_body(tmp_path):
     from hexsitl.models.airframe import Airframe
 
     assert np.array_equal(Airframe.load(best / "airframe.toml").genome, np.array(s["best_genome"]))
+
+
+def _tiny_task(tmp_path, **kw):
+    from hexsitl.evolution.task import IndividualTask
+    from hexsitl.models.airframe import Airframe
+    from hexsitl.tracks import Track
+
+    genome = tuple(map(tuple, Airframe.load("hexacopter").genome))
+    options = (("batch_size", 512), ("n_envs", 32), ("n_epochs", 1), ("n_steps", 64))
+    import tomli_w
+
+    return IndividualTask("ind/00000", "individual", 0, genome, "5in", "ind00000", 11, 2048, "paper", 1,
+                          tomli_w.dumps(Track.load("circle").to_dict()), str(tmp_path / "ind"),
+                          train_options=options, **kw)
+
+
+def test_repeats_train_a_body_r_times_and_score_the_mean(tmp_path):
+    from hexsitl.evolution.evaluator import train_and_evaluate
+    from hexsitl.learning import evaluate
+
+    task = _tiny_task(tmp_path, repeats=3)
+    out = train_and_evaluate(task)
+    reps = out.extra["repeats"]
+    assert [r["seed"] for r in reps] == [task.repeat_seed(r) for r in range(3)] and len({r["seed"] for r in reps}) == 3
+    assert reps[0]["seed"] == task.seed
+    for r, rec in enumerate(reps):  # each repeat is a whole training folder, evaluated by value
+        assert evaluate(tmp_path / "ind" / f"repeat{r}").gates == rec["gates"]
+    assert out.fitness == pytest.approx(np.mean([r["gates"] for r in reps]))
+    assert out.extra["secondary"] == pytest.approx(np.mean([r["episode_return"] for r in reps]))
+    kept = out.extra["kept_repeat"]
+    assert out.model_path.endswith(f"repeat{kept}/model.zip")
+    assert max((r["gates"], r["episode_return"]) for r in reps) == (reps[kept]["gates"], reps[kept]["episode_return"])
+    assert out.steps == sum(r["steps"] for r in reps)
+
+
+def test_the_secondary_score_is_the_evaluation_flights_return(tmp_path):
+    from hexsitl.evolution.evaluator import train_and_evaluate
+    from hexsitl.learning import evaluate
+
+    out = train_and_evaluate(_tiny_task(tmp_path))
+    ev = evaluate(tmp_path / "ind")
+    assert out.extra["secondary"] == ev.episode_return and out.fitness == ev.gates
+    assert out.extra["warm_start"] is False and "repeats" not in out.extra

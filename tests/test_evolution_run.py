@@ -331,3 +331,115 @@ def test_one_writer_per_run(tmp_path):
             drive(tmp_path / "run", ExecutionConfig(backend="inline"))
     drive(tmp_path / "run", ExecutionConfig(backend="inline"))  # released: it runs
     assert summarise(tmp_path / "run")["progress"]["finished"]
+
+
+# -- warm-start inheritance, tie-breaks, the initial population's best ----------------------------
+INHERIT = CONFIG.replace(inherit=True, inherit_steps=40, fresh_initial_best=True, generations=3)
+INHERIT_CLI = [*TINY[:TINY.index("--generations")], "--generations", "3",
+               *TINY[TINY.index("--generations") + 2:], "--inherit", "--inherit-steps", "40",
+               "--set", "fresh_initial_best=true"]
+
+
+@pytest.fixture(scope="module")
+def inherit_reference(tmp_path_factory):
+    run = tmp_path_factory.mktemp("inherit") / "run"
+    evolve(INHERIT, run, ExecutionConfig(backend="inline"))
+    return run, summarise(run)
+
+
+def test_inheritance_warm_starts_offspring_from_their_parents_policy_and_nothing_else(inherit_reference):
+    run, s = inherit_reference
+    inds = {i["id"]: i for i in s["individuals"]}
+    with RunStore.open(run) as store:
+        assert store.config == INHERIT and store.config.inherit
+        trainings = {t.key: t for t in store.trainings()}
+    offspring = [i for i in inds.values() if i["generation"] > 0]
+    assert offspring
+    for i in inds.values():
+        t = trainings[f"ind/{i['id']:05d}"]
+        if i["generation"] == 0:
+            assert not i["warm_start"] and i["warm_from"] is None and t.extra["task_steps"] == 100
+            continue
+        parent = f"ind/{i['parent']:05d}"
+        assert i["warm_start"] and i["warm_from"] == parent and t.extra["task_steps"] == 40
+        # the child's policy is built on its parent's kept policy file, byte for byte
+        mine = (run / i["out_dir"] / "model.zip").read_bytes()
+        assert mine.endswith(b" warm from " + (run / inds[i["parent"]]["out_dir"] / "model.zip").read_bytes())
+    for key, t in trainings.items():  # the baseline and every fresh-seed claim train cold at the cold budget
+        if not key.startswith("ind/"):
+            assert not t.extra["warm_start"] and t.extra["task_steps"] == 100, key
+
+
+def test_fresh_retraining_of_generation_zeros_best_uses_the_same_fresh_seeds(inherit_reference):
+    run, s = inherit_reference
+    first = s["fresh"]["initial_best"]
+    assert first["individual"] == s["generations"][0]["population"][0]
+    with RunStore.open(run) as store:
+        rows = {t.key: t for t in store.trainings()}
+    if first["individual"] == s["best_individual"]:
+        assert first["fitness"] == []  # the same body: nothing more to test
+    else:
+        assert len(first["fitness"]) == 2
+        for r in range(2):
+            assert rows[f"fresh-first/{r}"].seed == rows[f"fresh-best/{r}"].seed == s["fresh"]["seeds"][r]
+            assert rows[f"fresh-first/{r}"].individual == first["individual"]
+    assert s["progress"]["trainings_total"] == 4 + 1 + 3 * 4 + 3 * 2
+
+
+def test_truncation_and_tournaments_use_the_secondary_score_in_a_run(inherit_reference):
+    run, s = inherit_reference
+    inds = {i["id"]: i for i in s["individuals"]}
+    for g in s["generations"]:
+        keys = [(inds[i]["fitness"], inds[i]["secondary"]) for i in g["population"]]
+        assert keys == sorted(keys, reverse=True)  # best first: gates, then the secondary score
+
+
+def test_kill_9_then_resume_with_inheritance_equals_an_uninterrupted_run(tmp_path, inherit_reference):
+    run, log = tmp_path / "run", tmp_path / "trainings.log"
+    env = dict(HEXSITL_STANDIN_SLEEP="0.3", HEXSITL_STANDIN_LOG=str(log))
+    proc = _cli_process(["evolve", *INHERIT_CLI, "--workers", "2", "--quiet", "--out", run], **env)
+    _wait_for_trainings(run, 9, proc)  # inside generation 1 or 2: warm-started children recorded
+    time.sleep(0.2)
+    proc.kill()
+    proc.wait(timeout=10)
+    assert 9 <= len(_recorded(run)) < 23
+    proc = _cli_process(["evolve", "--resume", run, "--workers", "2", "--quiet"])
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert show_json(run) == inherit_reference[1]
+    for i in inherit_reference[1]["individuals"]:
+        assert ((run / i["out_dir"] / "model.zip").read_bytes()
+                == (inherit_reference[0] / i["out_dir"] / "model.zip").read_bytes())
+
+
+def test_init_around_an_airframe_starts_from_its_mutants(tmp_path):
+    cfg = CONFIG.replace(init="around:hexacopter", init_mutations=2, generations=0, fresh_seeds=0)
+    run = evolve(cfg, tmp_path / "run", ExecutionConfig(backend="inline"))
+    hexa = Airframe.load("hexacopter").genome
+    with RunStore.open(run) as store:
+        bodies = store.individuals(0)
+    assert len(bodies) == 4 and sum(not np.allclose(b.genome, hexa) for b in bodies) >= 3
+    for b in bodies:
+        changes = b.mutation["mutations"]
+        assert len(changes) == 2 and b.parent is None
+        changed = {(c["arm"], GENES.index(c["gene"])) for c in changes} | {
+            (m["arm"], GENES.index(m["gene"])) for m in b.repair}
+        diff = {(int(a), int(k)) for a, k in zip(*np.nonzero(~np.isclose(b.genome, hexa)))}
+        assert diff <= changed  # only the mutated (or repaired) genes differ (a gene may change back)
+    result = CliRunner().invoke(cli, ["evolve", *TINY, "--init", "around:quadcopter", "--out", str(tmp_path / "q")])
+    assert result.exit_code != 0 and "4 arms" in str(result.exception)
+    result = CliRunner().invoke(cli, ["evolve", *TINY, "--init", "nearby", "--out", str(tmp_path / "n")])
+    assert result.exit_code != 0 and "around:AIRFRAME" in str(result.exception)
+
+
+def test_lab_preset_inheritance_and_repeats_are_settable_from_the_cli_and_saved(tmp_path):
+    run = tmp_path / "run"
+    invoke("evolve", "--preset", "lab", "--mu", "2", "--lambda", "1", "--generations", "1", "--steps", "100",
+           "--fresh-seeds", "1", "--inherit", "--inherit-steps", "30", "--repeats", "2",
+           "--init", "around:hexacopter", *STANDIN, "--backend", "inline", "--quiet", "--out", run)
+    cfg = EvolutionConfig.load(run / "config.toml")
+    assert (cfg.preset, cfg.inherit, cfg.inherit_steps, cfg.repeats, cfg.init) == (
+        "lab", True, 30, 2, "around:hexacopter")
+    assert cfg.train_options_dict == {"keep_best_every": 1_000_000, "random_gate": 0.75}
+    result = CliRunner().invoke(cli, ["evolve", "--resume", str(run), "--no-inherit"])
+    assert result.exit_code != 0 and "--inherit cannot change on --resume" in str(result.exception)

@@ -71,11 +71,16 @@ def evaluate(task: IndividualTask) -> IndividualOutcome:
     _, axes, _ = motor_geometry(g)
     rng = np.random.default_rng(task.seed)
     score = 12.0 * uprightness(axes) + 4.0 * (g[:, 0].mean() - 0.09) / 0.31 + rng.normal(0.0, 1.0)
+    inherited = b""
+    if task.warm_start is not None:  # inheritance: the parent's policy is worth one gate
+        inherited = (Path(task.warm_start) / "model.zip").read_bytes()
+        score += 1.0
     gates = int(max(0.0, round(score)))
     n = 60
     rewards = gates * np.minimum(np.arange(n) / 20.0, 1.0) + rng.normal(0.0, 0.1, n)
     steps = np.cumsum(rng.integers(100, 1200, n))
-    (out / "model.zip").write_bytes(f"policy {task.key} seed {task.seed}".encode())
+    policy = f"policy {task.key} seed {task.seed}".encode()
+    (out / "model.zip").write_bytes(policy + (b" warm from " + inherited if inherited else b""))
     np.savez(out / "normalisation.npz", mean=np.zeros(16), var=np.ones(16))
     (out / "episodes.csv").write_text("reward,step\n" + "".join(f"{r!r},{s}\n" for r, s in zip(rewards, steps)))
     _log(f"end {task.key} {os.getpid()}")
@@ -83,7 +88,9 @@ def evaluate(task: IndividualTask) -> IndividualOutcome:
         fitness=float(gates), gates=gates, lap_time=None, max_reward=float(rewards.max()),
         crashed=bool(gates < 3), steps=int(steps[-1]), train_seconds=sleep, eval_seconds=0.0,
         episode_rewards=rewards, episode_steps=steps, model_path=str(out / "model.zip"),
-        normalisation_path=str(out / "normalisation.npz"), extra={"standin": True})
+        normalisation_path=str(out / "normalisation.npz"),
+        extra={"standin": True, "secondary": float(score), "task_steps": task.steps,
+               "warm_start": task.warm_start is not None, "warm_from": task.warm_from})
 
 
 def test_standin_is_deterministic(tmp_path):

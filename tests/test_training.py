@@ -177,3 +177,59 @@ def test_keep_best_saves_the_best_evaluated_policy_and_leaves_training_unchanged
     assert (data["kept_steps"], data["kept_gates"]) == (best["steps"], best["gates"])
     with pytest.raises(Exception, match="keep_best_every"):
         TINY.replace(keep_best_every=0)
+
+
+# -- warm starts (evolution's inheritance) ------------------------------------------------------------
+def _first_update_probe(store: dict):
+    """An SB3 callback recording the policy weights and normalisation when the first rollout
+    ends (the weights the first PPO update starts from) and at training start."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Probe(BaseCallback):
+        def _on_training_start(self):
+            rms = self.training_env.obs_rms
+            store["start_norm"] = (rms.mean.copy(), rms.var.copy(), float(rms.count))
+
+        def _on_rollout_end(self):
+            if "weights" not in store:
+                store["weights"] = {k: v.detach().numpy().copy()
+                                    for k, v in self.model.policy.state_dict().items()}
+
+        def _on_step(self):
+            return True
+
+    return Probe()
+
+
+def test_a_warm_start_begins_its_first_update_from_the_parents_weights_and_normalisation(run_a, tmp_path):
+    parent = run_a.out_dir
+    body = Airframe.from_genome(Airframe.load("hexacopter").genome * [1.05, 1, 1, 1, 1, 1], "5in")  # a mutant
+    probe: dict = {}
+    child = train(body, "circle", TINY.replace(seed=3), tmp_path / "child", callbacks=(_first_update_probe(probe),),
+                  init_from=parent)
+    theirs = model_parameters(parent)
+    assert set(probe["weights"]) == set(theirs)
+    for key, value in theirs.items():  # every tensor, the Gaussian's log std included
+        np.testing.assert_array_equal(probe["weights"][key], value, err_msg=key)
+    norm = art.Normalisation.load(parent / art.NORMALISATION)
+    assert norm.count == pytest.approx(2048 + 16 + 1e-4)  # the parent's observations (and 16 resets)
+    # learn() resets the 16 envs first, which adds their 16 observations to the parent's statistics
+    assert probe["start_norm"][2] == pytest.approx(norm.count + 16)
+    np.testing.assert_allclose(probe["start_norm"][0], norm.mean, atol=0.02 * np.sqrt(norm.var).max())
+    np.testing.assert_allclose(probe["start_norm"][1], norm.var, rtol=0.05)
+    # the child trained on from there, and says where it started
+    mine = model_parameters(child.out_dir)
+    assert any(not np.array_equal(mine[k], theirs[k]) for k in theirs)
+    summary = json.loads((child.out_dir / art.SUMMARY).read_text())
+    assert summary["warm_start"] == {"source": str(parent), "count": norm.count}
+    # a cold training of the same body and seed starts elsewhere
+    cold: dict = {}
+    train(body, "circle", TINY.replace(seed=3), tmp_path / "cold", callbacks=(_first_update_probe(cold),))
+    assert any(not np.array_equal(cold["weights"][k], theirs[k]) for k in theirs)
+
+
+def test_a_warm_start_from_a_body_with_another_rotor_count_is_refused(run_a, tmp_path):
+    with pytest.raises(TrainingError, match="shapes differ"):
+        train("quadcopter", "circle", TINY, tmp_path / "quad", init_from=run_a.out_dir)
+    with pytest.raises(TrainingError, match="no such training folder"):
+        train("hexacopter", "circle", TINY, tmp_path / "x", init_from=tmp_path / "missing")

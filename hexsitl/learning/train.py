@@ -166,6 +166,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     from hexsitl.env.vec_env import RaceVecEnv
 
     airframe, track = resolve_inputs(airframe, track)
+    if init_from is not None:
+        art.check_run_dir(init_from)  # before anything is written
     out_dir = Path(out_dir)
     if out_dir.exists():
         shutil.rmtree(out_dir)

@@ -26,6 +26,18 @@ MIN_HOLD_ALTITUDE = 0.5  # m: a hold entered in the air stays at least this high
 TOUCHDOWN_TIME = 0.5  # s on the ground in Land before the vehicle counts as landed
 ARRIVED = 0.15  # m: a ramp goal counts as reached within this
 MAX_SPEED = 100.0  # m/s: faster means the simulation diverged
+#: m before the target gate, against its normal, where the policy takes over: where hexsitl's
+#: training episodes start (StartConfig.gate_offset), so the hand-over is a state it trained from
+ENTRY_OFFSET = 1.0
+#: m and m/s: the approach hands over only once the body hovers this still at the entry point
+#: (the fitness flight starts from rest; a policy is not asked to catch a drifting body)
+ENTRY_SETTLED = 0.05
+
+
+def _same_gates(a, b, tol: float = 0.05) -> bool:
+    """Whether tracks `a` and `b` have the same gate positions (within tol m), in order."""
+    pa, pb = np.asarray(a.gate_positions), np.asarray(b.gate_positions)
+    return pa.shape == pb.shape and bool(np.all(np.abs(pa - pb) <= tol))
 
 
 class Vehicle:
@@ -279,15 +291,27 @@ class Vehicle:
                              p["MPC_LAND_SPEED"])
         return self.ctrl.command(self.state, self.setpoint, self.yaw_sp)
 
+    def entry_point(self) -> np.ndarray:
+        """(3,) NED point where the policy takes over: ENTRY_OFFSET before the target gate,
+        kept inside the mission area."""
+        track, k = self.mission.track, self.tracker.target
+        own = getattr(getattr(self.pilot, "info", None), "track", None)
+        if k == 0 and own is not None and _same_gates(own, track):
+            point = np.asarray(own.start_position, dtype=float)  # the fitness flight's start
+        else:
+            point = track.gate_positions[k] - ENTRY_OFFSET * track.gate_normals[k]
+        lo, hi = np.asarray(track.bounds_min) + 0.5, np.asarray(track.bounds_max) - 0.5
+        return np.clip(point, lo, hi)
+
     def _enter_mission_flight(self) -> None:
-        track = self.mission.track
+        """Fly (model-based) to the entry point before the target gate, then hand over."""
         pos = self.kin[0]
-        if inside(pos, track.bounds_min, track.bounds_max, margin=0.3):
+        entry = self.entry_point()
+        if np.linalg.norm(pos - entry) <= ENTRY_SETTLED and np.linalg.norm(self.state[3:6]) < ENTRY_SETTLED:
             self.phase = "policy"
         else:
             self.phase = "approach"
-            lo, hi = np.asarray(track.bounds_min) + 0.5, np.asarray(track.bounds_max) - 0.5
-            self._start_ramp(np.clip(pos, lo, hi))
+            self._start_ramp(entry)
         self.tracker.update(pos)
 
     def _command(self) -> np.ndarray:
@@ -308,6 +332,10 @@ class Vehicle:
                     and np.linalg.norm(self.state[0:3] - self.goal) < ARRIVED
                     and np.linalg.norm(self.state[3:6]) < 0.3)
 
+    def _settled(self) -> bool:
+        return bool(np.linalg.norm(self.state[0:3] - self.goal) < ENTRY_SETTLED
+                    and np.linalg.norm(self.state[3:6]) < ENTRY_SETTLED)
+
     def _transitions(self) -> None:
         phase, pos = self.phase, self.state[0:3]
         if phase == "takeoff" and self._arrived():
@@ -315,7 +343,7 @@ class Vehicle:
                 self._enter_mission_flight()
             else:
                 self.mode, self.phase = FlightMode.HOLD, "hold"
-        elif phase == "approach" and self._arrived():
+        elif phase == "approach" and self._arrived() and self._settled():
             self.phase = "policy"
             self.tracker.update(pos)
         elif phase == "policy":
