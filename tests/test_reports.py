@@ -220,7 +220,7 @@ def test_report_writes_non_empty_pngs_and_a_self_contained_page(runs, tmp_path):
     files = write_report(runs, tmp_path / "report", dpi=50)
     names = sorted(p.name for p in files.figures)
     assert names == ["best_0_A.png", "best_1_B.png", "dynamics_circle.png", "fitness_circle.png",
-                     "rewards_0_A.png", "rewards_1_B.png"]
+                     "rewards_0_A.png", "rewards_1_B.png", "verdicts.png"]
     for p in files.figures:
         assert p.stat().st_size > 1000 and p.read_bytes().startswith(PNG)
     html = files.html.read_text()
@@ -250,7 +250,7 @@ def test_report_cli_on_runs_made_by_the_evolution_runner(tmp_path):
     result = CliRunner().invoke(cli, ["report", str(tmp_path / "run3"), str(tmp_path / "run4"),
                                       "--out", str(tmp_path / "out"), "--dpi", "40"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
-    assert "6 figures" in result.output and (tmp_path / "out" / "index.html").is_file()
+    assert "7 figures" in result.output and (tmp_path / "out" / "index.html").is_file()
     data = D.load_runs([tmp_path / "run3", tmp_path / "run4"])
     with RunStore.open(tmp_path / "run3") as store:  # the plotted max fitness is the store's record
         assert list(D.fitness_series(data)["max_fitness"].values[0]) == [g.best_fitness for g in store.generations()]
@@ -267,3 +267,38 @@ def test_report_errors_are_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["report", str(tmp_path / "cmp"), "--out", str(tmp_path / "out")])
     assert "is a comparison" in capsys.readouterr().err
+
+
+def test_verdicts_test_the_cold_retrainings_by_value(tmp_path):
+    from scipy import stats
+
+    from hexsitl.evolution.runner import evolve
+    from hexsitl.reports.data import load_runs
+    from hexsitl.reports.stats import holm
+    from hexsitl.reports.verdict import verdicts
+
+    dirs = [evolve(CONFIG.replace(seed=seed, fresh_seeds=4, fresh_initial_best=True, generations=2),
+                   tmp_path / f"run{seed}", ExecutionConfig(backend="inline")) for seed in (3, 8)]
+    rows = verdicts(load_runs(dirs))
+    assert len(rows) == 2
+    with RunStore.open(dirs[0]) as store:
+        fresh = {t.key: t.fitness for t in store.trainings() if t.key.startswith("fresh")}
+    v = rows[0]
+    assert list(v.best) == [fresh[f"fresh-best/{r}"] for r in range(4)]
+    assert list(v.baseline) == [fresh[f"fresh-baseline/{r}"] for r in range(4)]
+    raw = []
+    for row in rows:
+        expected = stats.mannwhitneyu(row.best, row.baseline, alternative="greater").pvalue
+        if len(set(row.best) | set(row.baseline)) == 1:
+            expected = 1.0
+        assert row.vs_baseline["p"] == pytest.approx(expected)
+        raw.append(row.vs_baseline["p"])
+        if row.initial_is_best:
+            assert row.vs_initial is None and row.initial == ()
+        else:
+            assert len(row.initial) == 4
+            assert row.vs_initial["p"] == pytest.approx(
+                stats.mannwhitneyu(row.best, row.initial, alternative="greater").pvalue)
+    assert [r.vs_baseline_holm for r in rows] == pytest.approx(list(holm(raw)))
+    files = write_report(dirs, tmp_path / "report", dpi=40)
+    assert "Verdicts (cold retrainings with fresh seeds)" in files.html.read_text()

@@ -237,6 +237,8 @@ class BestBody:
         baseline_fitness: gates of the baseline trainings during the run.
         fresh_baseline_fitness: gates of the baseline's fresh-seed retrainings.
         hover: the stored hover-test result of the body (JSON data, as the run's test gave it).
+        fresh_initial_fitness: gates of the fresh-seed retrainings of generation 0's best body
+            (fresh_initial_best; empty when not run or when it is this body).
     """
 
     run: str
@@ -249,6 +251,7 @@ class BestBody:
     baseline_fitness: tuple[float, ...]
     fresh_baseline_fitness: tuple[float, ...]
     hover: dict
+    fresh_initial_fitness: tuple[float, ...] = ()
 
     def airframe(self):
         from hexsitl.models.airframe import Airframe
@@ -272,7 +275,8 @@ def best_body(run: RunData) -> BestBody | None:
                     propeller=run.config.propeller, fitness=math.nan if t is None else float(t.fitness),
                     fresh_fitness=_fitness_of(run, TaskKind.FRESH_BEST),
                     baseline_fitness=_fitness_of(run, TaskKind.BASELINE),
-                    fresh_baseline_fitness=_fitness_of(run, TaskKind.FRESH_BASELINE), hover=rec.hover or {})
+                    fresh_baseline_fitness=_fitness_of(run, TaskKind.FRESH_BASELINE), hover=rec.hover or {},
+                    fresh_initial_fitness=_fitness_of(run, TaskKind.FRESH_FIRST))
 
 
 def genome_table(genome) -> list[dict]:

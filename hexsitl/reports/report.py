@@ -13,6 +13,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from hexsitl.evolution.task import to_jsonable
 from hexsitl.reports import curves as C
 from hexsitl.reports import data as D
@@ -79,6 +81,36 @@ def _figure(fig, path: Path, dpi: int, written: list) -> bytes:
     return png
 
 
+def _p(v) -> str:
+    return "-" if v is None or not v == v else f"{v:.3g}"
+
+
+def _verdict_section(page, runs, out: Path, dpi: int, written: list, blob: dict) -> None:
+    """Cold fresh-seed retrainings: best vs baseline (Holm over runs) and best vs generation 0's best."""
+    from hexsitl.reports import verdict as V
+
+    rows = V.verdicts(runs)
+    blob["verdicts"] = [v.to_dict() for v in rows]
+    if not rows:
+        return
+    sec = page.section("Verdicts (cold retrainings with fresh seeds)")
+    sec.add(Text("One-sided Mann-Whitney U tests on the gates of K cold trainings from scratch with fresh "
+                 "seeds at the run's cold budget; effect = P(a training of the first body beats one of "
+                 "the second). Best vs baseline is Holm-corrected over the runs shown.", note=True))
+    table = []
+    for v in rows:
+        b, i = v.vs_baseline, v.vs_initial
+        table.append((v.run, v.track, len(v.best), f"{np.mean(v.best):.1f}", f"{np.mean(v.baseline):.1f}",
+                      _p(b["effect"]), _p(b["p"]), _p(v.vs_baseline_holm),
+                      "same body" if v.initial_is_best else ("-" if not v.initial else f"{np.mean(v.initial):.1f}"),
+                      "-" if i is None else _p(i["effect"]), "-" if i is None else _p(i["p"])))
+    sec.add(Table(("run", "track", "K", "best mean", "baseline mean", "effect vs baseline", "p", "p (Holm)",
+                   "gen-0 best mean", "effect vs gen 0", "p vs gen 0"), tuple(table), text_columns=(0, 1, 8)))
+    png = _figure(F.box_figure([v.run for v in rows], V.samples(rows), "cold retrainings with fresh seeds",
+                               "gates in 12 s"), out / "verdicts.png", dpi, written)
+    sec.add(Image(png, "Gates of the fresh-seed retrainings (every training a dot).", "verdicts"))
+
+
 def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None) -> ReportFiles:
     """Write the report of the given runs into `out_dir` (created; existing report files replaced).
 
@@ -124,6 +156,7 @@ def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None
                                                             else " (each run: mean over its population)") + ".",
                       "learning dynamics"))
 
+    _verdict_section(page, runs, out, dpi, written, blob)
     best_sec = page.section("Best bodies")
     curve_sec = page.section("Episodic reward: best body vs baseline")
     for i, run in enumerate(runs):
