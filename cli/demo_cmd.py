@@ -7,30 +7,70 @@ from pathlib import Path
 import click
 
 
+#: the final controller training of the best body (env steps, torch threads: one, because two OpenMP
+#: threads collapse when another process holds a core)
+FINAL_STEPS, FINAL_THREADS = 3_000_000, 1
+#: simulated seconds the SITL vehicle races its mission (the evaluation flight's 12 s)
+SITL_MISSION_S = 12.0
+
+
 def _section(title: str):
     click.secho(f"\n== {title}", bold=True)
+
+
+def _gates(n) -> str:
+    if n is None:
+        return "- gates"
+    n = float(n)
+    return f"{n:.0f} gate{'s' if n != 1 else ''}" if n.is_integer() else f"{n:.1f} gates"
+
+
+def _gate_list(values) -> str:
+    return ", ".join(f"{v:.0f}" for v in values) + " gates" if values else "-"
+
+
+def _lap(lap_time) -> str:
+    return "no full lap" if lap_time is None else f"lap time {lap_time:.2f} s"
+
+
+def demo_config(track: str, steps: int | None = None, generations: int | None = None):
+    """The demo's evolution: a small run around the hexacopter with inheritance (docs/evolution.md).
+
+    2 + 2 bodies, 2 generations; new bodies train 6 M steps, offspring 2 M from their parent's
+    policy; one cold fresh-seed retraining of the best body and the baseline. Training starts
+    and keep-best as the lab preset.
+    """
+    from hexsitl.evolution.config import EvolutionConfig
+
+    lab = EvolutionConfig.preset_config("lab")
+    config = EvolutionConfig.preset_config(
+        "quick", track=track, mu=2, lambda_=2, generations=2, steps=6_000_000, inherit=True,
+        inherit_steps=2_000_000, init="around:hexacopter", fresh_seeds=1,
+        train_options=lab.train_options_dict)
+    return config.replace(**{k: v for k, v in dict(steps=steps, generations=generations).items() if v is not None})
 
 
 @click.command()
 @click.option("--out", "out_dir", type=click.Path(), default="demo-out", show_default=True)
 @click.option("--track", default="circle", show_default=True)
-@click.option("--steps", type=int, default=None, help="PPO steps per body (default: the quick preset's).")
-@click.option("--generations", type=int, default=None, help="Generations (default: the quick preset's).")
+@click.option("--steps", type=click.IntRange(1), default=None, help="PPO steps per new body (default 6 M).")
+@click.option("--generations", type=click.IntRange(0), default=None, help="Generations (default 2).")
 @click.option("--workers", type=int, default=0, show_default=True, help="Concurrent trainings (0 = cores).")
 @click.option("--sitl/--no-sitl", default=True, show_default=True, help="Fly the result as a MAVLink vehicle.")
 def demo(out_dir, track, steps, generations, workers, sitl):
-    """Hover and fly the standard hexacopter, evolve bodies on TRACK (quick preset), compare the
-    best with the baseline, export it (ONNX, FMU, PX4) and fly it from a MAVLink ground station."""
+    """Hover and fly the standard hexacopter, evolve bodies on TRACK (a small run around the
+    hexacopter), compare the best with the baseline, train its controller on, export it (ONNX,
+    FMU, PX4) and race it as a MAVLink vehicle from a ground station."""
     import numpy as np
 
-    from hexsitl.evolution.config import EvolutionConfig, ExecutionConfig
+    from hexsitl.evolution.config import ExecutionConfig
     from hexsitl.evolution.results import export_best, summarise
     from hexsitl.evolution.runner import evolve
     from hexsitl.exporters.fmu import export_fmu
     from hexsitl.exporters.onnx_export import export_onnx
     from hexsitl.exporters.px4 import export_px4
     from hexsitl.flight import fly_setpoints
-    from hexsitl.learning import evaluate
+    from hexsitl.learning import TrainConfig, evaluate, train
     from hexsitl.learning.artifacts import AIRFRAME
     from hexsitl.models.airframe import Airframe
     from hexsitl.models.hover import hover
@@ -54,20 +94,17 @@ def demo(out_dir, track, steps, generations, workers, sitl):
     click.echo(f"1 m north, then 1 m east and 1 m up: final error {flight.final_error * 100:.2f} cm, "
                f"within 5 cm {flight.settle_time} s after the last step")
 
-    _section(f"3. evolution on {track} (quick preset: every body learns its controller with PPO)")
-    overrides = {"track": track}
-    if steps:
-        overrides["steps"] = steps
-    if generations is not None:
-        overrides["generations"] = generations
-    config = EvolutionConfig.preset_config("quick", **overrides)
+    _section(f"3. evolution on {track}: every body learns its controller with PPO")
+    config = demo_config(track, steps, generations)
     run_dir = out / "evolution"
     if run_dir.exists():
         import shutil
 
         shutil.rmtree(run_dir)
-    click.echo(f"mu={config.mu} lambda={config.lambda_} generations={config.generations} steps={config.steps:,} "
-               f"physics={config.physics}: {config.total_trainings} trainings")
+    click.echo(f"mu={config.mu} lambda={config.lambda_} generations={config.generations}, starting around the "
+               f"hexacopter, {config.steps / 1e6:g} M PPO steps per new body, {config.inherit_steps / 1e6:g} M for "
+               f"offspring that inherit their parent's controller; {config.physics} physics; "
+               f"at most {config.total_trainings} trainings")
     from hexsitl.cli.evolve_cmd import EvolutionDisplay
 
     display = EvolutionDisplay(True)
@@ -77,24 +114,38 @@ def demo(out_dir, track, steps, generations, workers, sitl):
         display.stop()
     summary = summarise(run_dir)
     for g in summary["generations"]:
-        click.echo(f"generation {g['generation']}: best {g['best_fitness']}, mean {g['mean_fitness']:.1f}, "
-                   f"diversity {g['diversity']:.2f}")
+        click.echo(f"generation {g['generation']}: best {_gates(g['best_fitness'])}, "
+                   f"population mean {g['mean_fitness']:.1f} gates, diversity {g['diversity']:.2f}")
     fresh = summary["fresh"]
-    click.echo(f"best body: {summary['best_fitness']} gates (baseline {summary['baseline_fitness']})")
-    click.echo(f"retrained from scratch with {len(fresh['seeds'])} fresh seeds: best body {fresh['best']['fitness']} "
-               f"(mean {fresh['best']['mean']}), standard hexacopter {fresh['baseline']['fitness']} "
-               f"(mean {fresh['baseline']['mean']})")
+    click.echo(f"best body: individual {summary['best_individual']}, {_gates(summary['best_fitness'])} in its "
+               f"evaluation flight (the hexacopter at a cold budget: {_gates(summary['baseline_fitness'])})")
+    if fresh["seeds"]:
+        click.echo(f"both retrained from scratch with {len(fresh['seeds'])} fresh seed(s): best body "
+                   f"{_gate_list(fresh['best']['fitness'])}, standard hexacopter {_gate_list(fresh['baseline']['fitness'])}")
+    click.secho("What this shows: the whole pipeline on one track in minutes. What it does not: one short run "
+                "with one retraining per body is no significance test, so it cannot say whether the evolved "
+                "body is better than the hexacopter; docs/results.md has runs that test that.", fg="yellow")
 
-    _section("4. the best body")
-    best_dir = export_best(run_dir, out / "best")
-    best = Airframe.load(best_dir / AIRFRAME, allow_collisions=True)
+    _section("4. the best body, with a final controller training (as the paper's final evaluations)")
+    selected = export_best(run_dir, out / "selected")
+    best = Airframe.load(selected / AIRFRAME, allow_collisions=True)
     save_airframe_png(best, out / "best.png", title=f"best body on {track}")
     h = hover(best)
     click.echo(f"mass {best.mass:.3f} kg, hover attitude (deg) {np.round(np.degrees(h.euler), 1).tolist()}, "
                f"thrust-to-weight {h.thrust_to_weight:.2f}; drawing -> {out / 'best.png'}")
+    final = TrainConfig(steps=FINAL_STEPS, seed=config.seed, physics=config.physics, threads=FINAL_THREADS,
+                        keep_best_every=FINAL_STEPS // 6, **{k: v for k, v in config.train_options_dict.items()
+                                                            if k != "keep_best_every"})
+    click.echo(f"training its controller on for {FINAL_STEPS / 1e6:g} M steps from the run's policy "
+               f"({FINAL_THREADS} threads, keeping the best evaluated policy)")
+    train(best, Track.load(track), final, out / "best", init_from=selected)
+    best_dir = out / "best"
+    (best_dir / "evolution.json").write_bytes((selected / "evolution.json").read_bytes())
     ev = evaluate(best_dir)
     save_track_png(Track.load(track), out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds)
-    click.echo(f"evaluation: {ev.gates} gates in 12 s, lap time {ev.lap_time}; trajectory -> {out / 'best-flight.png'}")
+    click.echo(f"evaluation flight (12 s from the start): {_gates(ev.gates)}, {_lap(ev.lap_time)}, "
+               f"{'crashed (' + ev.crash.replace('_', ' ') + ')' if ev.crashed else 'no crash'}; "
+               f"trajectory -> {out / 'best-flight.png'}")
 
     _section("5. exports")
     onnx_path = export_onnx(best_dir, out / "best.onnx")
@@ -107,8 +158,10 @@ def demo(out_dir, track, steps, generations, workers, sitl):
         _section("6. the result as a MAVLink vehicle (pymavlink ground station, fast mode)")
         from hexsitl.sitl.demo_flight import fly_mission
 
-        r = fly_mission(onnx_path, gates=4, mission_s=20.0)
-        click.echo(f"heartbeat {r['heartbeat']}; takeoff to {r['takeoff_altitude']:.2f} m; "
-                   f"{r['gates_reached']} gates reported by MISSION_ITEM_REACHED; landed {r['landed']}, "
-                   f"disarmed {r['disarmed']}")
+        r = fly_mission(onnx_path, gates=4, mission_s=SITL_MISSION_S)
+        click.echo(f"heartbeat {r['heartbeat']}; takeoff to {r['takeoff_altitude']:.2f} m; the model-based "
+                   f"controller brings it to the track's start, then the policy races for {SITL_MISSION_S:g} s "
+                   f"of simulated time")
+        click.echo(f"{r['gates_reached']} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: "
+                   f"{ev.gates}); landed {r['landed']}, disarmed {r['disarmed']}")
     click.secho(f"\ndemo finished: everything is in {out}", bold=True)
