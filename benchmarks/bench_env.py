@@ -32,7 +32,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-L2F_REFERENCE = 2.1e6  # REFERENCE.md: l2f's full env step on this machine, env-steps/s
+#: l2f's full env step on the development machine, env-steps/s (docs/conventions.md, "Peer figures")
+L2F_REFERENCE = 2.1e6
 
 _L2F = r"""
 import json, sys, time
@@ -198,7 +199,7 @@ def print_table(rows, peers):
         errors = {r[p]["error"] for r in rows if "error" in r.get(p, {})}
         for e in errors:
             print(f"{p}: not measured ({e})")
-    print(f"target: compiled >= 2x l2f's full env step ({2 * L2F_REFERENCE / 1e6:.1f} M/s by REFERENCE.md)")
+    print(f"target: compiled >= 2x l2f's full env step ({2 * L2F_REFERENCE / 1e6:.1f} M/s by docs/conventions.md)")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,9 @@
     python benchmarks/plot_learning.py f8.json [more.json ...] --out docs/learning
 
 One PNG per JSON file, named after it: gates against training wall-clock (left) and against
-env steps (right), one line per seed. Where REFERENCE.md gives the public code's curve for the
-same track in paper physics (circle, figure8), it is drawn in black for comparison.
+env steps (right), one line per seed. Where docs/conventions.md ("Peer figures") gives the public
+code's curve for the same track in paper physics (circle, figure8), it is drawn in black for
+comparison.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
-#: the public code's learning curves on this machine (REFERENCE.md): (env steps, seconds, gates)
+#: the public code's learning curves on the development machine (docs/conventions.md, "Peer figures"):
+#: (env steps, seconds, gates)
 PUBLIC_CODE = {
     "circle": [(2e6, 166, 2), (4e6, 330, 48), (6e6, 493, 58), (8e6, 657, 65), (10e6, 820, 67)],
     "figure8": [(2e6, 172, 3), (6e6, 494, 7), (8e6, 655, 40), (10e6, 816, 47), (12e6, 977, 52)],
@@ -39,7 +41,8 @@ def plot_file(path: Path, out_dir: Path, dpi: int = 100) -> Path:
         ax_s.plot(s, g, marker="o", ms=3)
     ref = PUBLIC_CODE.get(data["track"]) if data.get("physics") == "paper" and data.get("model") == "hexacopter" else None
     if ref:
-        ax_t.plot([r[1] for r in ref], [r[2] for r in ref], "k--", marker="s", ms=3, label="public code (REFERENCE.md)")
+        ax_t.plot([r[1] for r in ref], [r[2] for r in ref], "k--", marker="s", ms=3,
+                  label="public code (docs/conventions.md)")
         ax_s.plot([r[0] / 1e6 for r in ref], [r[2] for r in ref], "k--", marker="s", ms=3)
         ax_t.set_xlim(0, max(max(c[0] for r in data["runs"] for c in r["checkpoints"]) * 1.05, 60))
     if data.get("target"):

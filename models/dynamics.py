@@ -18,7 +18,7 @@ import numpy as np
 from hexsitl.errors import ConfigError
 from hexsitl.models.airframe import GRAVITY, Airframe
 
-#: realistic physics constants (REFERENCE.md, "realistic" physics)
+#: realistic physics constants (docs/conventions.md, "Paper and realistic physics")
 MOTOR_TAU = 0.04  # s, first-order motor time constant
 DRAG_X = 4.85e-5  # 1/(rad/s) * 1/s: body-x specific drag per unit of sum(omega) and speed
 DRAG_Y = 7.28e-5

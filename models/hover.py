@@ -1,6 +1,6 @@
 """Static hover feasibility of an arbitrary multirotor: exact test, minimum-effort hover command, attitude.
 
-Decided in REFERENCE.md ("Static hover test"). With force rows Bf (3, n) and moment rows Bm (3, n)
+Decided in docs/conventions.md ("Static hover test"). With force rows Bf (3, n) and moment rows Bm (3, n)
 per unit normalised thrust u in [lo, 1]^n:
 
 - free (default): the body hovers at some attitude iff max |Bf u| over the zero-moment polytope
@@ -33,7 +33,7 @@ from hexsitl.models.airframe import GRAVITY, Airframe
 from hexsitl.models.genome import random_genome
 from hexsitl.models.hover_vertices import level_vertices, moment_margins, zero_moment_vertices
 
-#: tolerances a returned hover command meets (REFERENCE.md)
+#: tolerances a returned hover command meets (docs/conventions.md, "Static hover test")
 MOMENT_TOL = 1e-6  # N m
 FORCE_TOL = 1e-6  # relative error of |Bf u| against m g
 #: the reference test's idle: w >= 0.02, eta = w^2

@@ -38,7 +38,7 @@ class Propeller:
 
 INCH = 0.0254
 
-#: Source: the paper's public code (REFERENCE.md, "Propeller and motor").
+#: Source: the paper's public code (docs/conventions.md, "Propeller and motor").
 PROPELLERS: dict[str, Propeller] = {
     "4in": Propeller("4in", 4 * INCH, 7.24e-7, 8.20e-9, 3927.0, 0.018),
     "5in": Propeller("5in", 5 * INCH, 1.08e-6, 1.22e-8, 3142.0, 0.0196),

@@ -1,7 +1,7 @@
 """Tests of hexsitl.models.airframe and airframe files: geometry, mass model, allocation, validation, collisions.
 
-Expected values are computed by hand here from REFERENCE.md ("Genome", "Propeller and motor",
-"Mass and inertia"), independently of hexsitl.models.massmodel.
+Expected values are computed by hand here from docs/conventions.md ("Genome", "Propeller and
+motor", "Mass model"), independently of hexsitl.models.massmodel.
 """
 
 from __future__ import annotations

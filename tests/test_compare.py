@@ -217,8 +217,8 @@ def test_kill_9_then_resume_gives_the_uninterrupted_result(tmp_path, finished):
             "--evaluator", STANDIN]
     proc = subprocess.Popen(args + spec + ["--out", str(out)], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
-    deadline = time.time() + 30
-    while time.time() < deadline:
+    deadline = time.monotonic() + 300  # a guard against a hang only; a loaded machine just takes longer
+    while time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
         if (out / "compare.toml").exists() and 2 <= load_comparison(out).done:
             break

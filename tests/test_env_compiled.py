@@ -208,7 +208,7 @@ def test_benchmark_script_runs(tmp_path):
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_env.py"
     res = subprocess.run([sys.executable, str(script), "--envs", "32", "--threads", "1",
                           "--physics", "paper", "--seconds", "0.05", "--no-peers", "--json"],
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=240)
     assert res.returncode == 0, res.stderr
     row = json.loads(res.stdout)["rows"][0]
     assert row["compiled"]["best"] > 0 and row["numpy"]["best"] > 0

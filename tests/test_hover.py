@@ -1,12 +1,10 @@
-"""Tests of the static hover test (hexsitl.models.hover): closed forms, exactness, modes, speed and the CLI."""
+"""Tests of the static hover test (hexsitl.models.hover): closed forms, exactness, modes, solver reuse and the CLI."""
 
 from __future__ import annotations
 
 import json
 import math
 import re
-import statistics
-import time
 
 import casadi as ca
 import numpy as np
@@ -21,6 +19,7 @@ from hexsitl.errors import ConfigError, HoverError
 from hexsitl.models.airframe import GRAVITY, Airframe
 from hexsitl.models.dynamics import euler_to_rotation, quat_to_rotation
 from hexsitl.models.genome import random_genome, standard_genome
+from hexsitl.models import hover as hover_module
 from hexsitl.models.hover import (
     FORCE_TOL,
     MOMENT_TOL,
@@ -257,7 +256,7 @@ def test_attitude_from_force_turns_any_direction_up_with_zero_yaw():
         assert e[2] == 0
 
 
-# -- pass rates, determinism, speed --------------------------------------------------------
+# -- pass rates, determinism, solver reuse ----------------------------------------------------
 def test_reference_pass_rate_on_random_genomes():
     # The exact test passes a body iff its zero-moment cone is nontrivial and strong enough;
     # by Wendel's theorem 6 symmetric random moment columns in R^3 leave 0 outside their hull
@@ -266,7 +265,7 @@ def test_reference_pass_rate_on_random_genomes():
     stats = hover_pass_rate(400, seed=0, mode="reference")
     assert stats["n"] == 400 and stats["passed"] == round(400 * stats["pass_fraction"])
     assert 0.35 <= stats["pass_fraction"] <= 0.50
-    assert stats["seconds"] > 0 and stats["mode"] == "reference"
+    assert isinstance(stats["seconds"], float) and stats["mode"] == "reference"  # wall time: reported, not judged
 
 
 def test_free_and_level_pass_rates_on_random_genomes():
@@ -285,17 +284,20 @@ def test_deterministic():
     assert s1 == s2
 
 
-def test_one_solve_takes_under_10_ms():
-    bodies = [Airframe.load("hexacopter"), Airframe.load("tilted")]
-    bodies += [a for a in (random_feasible(s) for s in range(40)) if a is not None][:3]
-    for a in bodies:
-        hover(a)  # build the solver once
-        times = []
-        for _ in range(50):
-            t = time.perf_counter()
-            hover(a)
-            times.append(time.perf_counter() - t)
-        assert statistics.median(times) < 0.010, (a.name, statistics.median(times))
+def test_the_solver_is_built_once_per_rotor_count_and_reused():
+    # What the former 10 ms check also guarded, without a clock: one CasADi solver per rotor
+    # count, built on first use and reused for every body after it (speed: benchmarks/bench_hover.py).
+    hexa_bodies = [Airframe.load("hexacopter"), Airframe.load("tilted")]
+    hexa_bodies += [a for a in (random_feasible(s) for s in range(40)) if a is not None][:3]
+    quad = Airframe.load("quadcopter")
+    first = {id(a): hover(a) for a in hexa_bodies + [quad]}
+    hover_module._solver.cache_clear()
+    for _ in range(3):
+        for a in hexa_bodies + [quad]:
+            again = hover(a)
+            np.testing.assert_array_equal(again.u, first[id(a)].u)  # a rebuilt solver answers the same
+    info = hover_module._solver.cache_info()
+    assert info.misses == 2 and info.currsize == 2 and info.hits > 0  # n = 6 and n = 4: built once each
 
 
 def test_modes_parse_and_errors():

@@ -1,8 +1,8 @@
-"""The CasADi model and the compiled simulator against an independent numpy reading of REFERENCE.md.
+"""The CasADi model and the compiled simulator against an independent numpy reading of docs/conventions.md.
 
 Everything below the banner "independent implementation" is written from the equations in
-/work/shared/reference/REFERENCE.md (geometry, mass model, allocation, paper and realistic
-dynamics), not from models/dynamics.py, so a mistake in either shows up as a mismatch.
+docs/conventions.md ("Genome", "Mass model", "Allocation", "Paper and realistic physics"), not
+from models/dynamics.py, so a mistake in either shows up as a mismatch.
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def quat_matrix(q):
 
 
 def realistic_rhs(x, u, m, inertia, bf, bm):
-    """xdot of hexsitl's realistic physics (REFERENCE.md table)."""
+    """xdot of hexsitl's realistic physics (docs/conventions.md, "Paper and realistic physics", table)."""
     n = bf.shape[1]
     v, q, w, omega = x[3:6], x[6:10], x[10:13], x[13:13 + n]
     U = np.clip(u, 0, 1)

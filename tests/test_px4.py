@@ -15,7 +15,8 @@ from hexsitl.models.airframe import Airframe
 from hexsitl.models.genome import random_genome
 from hexsitl.models.hover import hover_feasible
 
-K_F, K_M, W_MAX = 1.08e-6, 1.22e-8, 3142.0  # 5-inch propeller (REFERENCE.md)
+#: 5-inch propeller (docs/conventions.md, "Propeller and motor")
+K_F, K_M, W_MAX = 1.08e-6, 1.22e-8, 3142.0
 
 
 def parse_qgc(path) -> dict:

@@ -146,6 +146,7 @@ def test_divergence_terminates_and_reboot_recovers(bad):
     assert v.arm() is CommandResult.ACCEPTED
 
 
+@pytest.mark.integration  # a real pymavlink ground station on a loopback socket
 def test_failsafe_reported_over_mavlink(tmp_path):
     """A diverged simulation inside a running server: FLIGHT_TERMINATION heartbeat and STATUSTEXT."""
     sys.path.insert(0, str(Path(__file__).parent / "fixtures"))

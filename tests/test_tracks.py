@@ -17,7 +17,7 @@ from hexsitl.tracks import Gate, Track, list_tracks, load_track, save_track_png
 
 Q = math.pi / 2
 
-# The paper's tracks (REFERENCE.md, "Tracks"): gates (x, y), yaw in units of pi/2, x/y bounds, start (x, y).
+# The paper's tracks (docs/conventions.md, "Tracks"): gates (x, y), yaw in units of pi/2, x/y bounds, start (x, y).
 PAPER = {
     "circle": ([(0, -1.5), (1.5, 0), (0, 1.5), (-1.5, 0)], [0, 1, 2, 3], (-3, 3), (-3, 3), (-1.5, -1.5)),
     "figure8": ([(-1.5, 1.5), (0, 0), (1.5, -1.5), (3, 0), (1.5, 1.5), (0, 0), (-1.5, -1.5), (-3, 0)],

@@ -1,4 +1,4 @@
-"""Gate passing along a track (REFERENCE.md, Environment): which gate is next, and when it is passed.
+"""Gate passing along a track (docs/conventions.md, "Gate passing"): which gate is next, and when it is passed.
 
 A gate is passed when the signed distance along its normal n = (cos yaw, sin yaw, 0) goes from
 < 0 to > 0 between two consecutive positions while every axis of |p - p_gate| < size / 2 (at the

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-#: identity of the simulated vehicle (REFERENCE.md, "MAVLink vehicle conventions")
+#: identity of the simulated vehicle (docs/conventions.md, "MAVLink vehicle conventions")
 SYSTEM_ID = 1
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
 
