@@ -1,7 +1,8 @@
 """Tests of hexsitl.sitl.demo_flight: the scripted SITL flight of `hexsitl demo`, against a real `hexsitl sitl`.
 
 Each flight runs the fixture policy (tests/fixtures/sitl_policy.onnx: realistic physics, circle
-track) in a subprocess at `--speed max`, so a flight takes a second or two of wall time.
+track) in a subprocess at `--speed max` (lockstep): a flight usually takes a second or two of
+wall time, and nothing here depends on how long it took.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def test_flies_the_policy_track_and_lands(started):
     assert r["takeoff_altitude"] == pytest.approx(2.0, abs=0.2)
     assert r["gates_reached"] >= 4 and r["gate_seqs"][:4] == [0, 1, 2, 3]
     assert r["landed"] and r["disarmed"] and abs(r["final_altitude"]) < 0.05
-    assert r["sim_seconds"] > 4.0 and 0 < r["wall_seconds"] < 30.0
+    assert r["sim_seconds"] > 4.0 and isinstance(r["wall_seconds"], float)  # wall time: reported, not judged
     assert r["exit_code"] == 0 and "handler errors 0" in r["sitl_summary"]
     assert "armed" in r["events"] and "disarmed" in r["events"]
     assert sum(e.startswith("gate reached") for e in r["events"]) >= 4
@@ -77,7 +78,7 @@ def test_mission_time_limit_lands_whatever_the_gate_count(started):
 
 def test_timeout_names_the_step_and_stops_the_vehicle(started):
     with pytest.raises(SitlError, match=r"timed out waiting for gate \d+ of 100000 \(MISSION_ITEM_REACHED\)"):
-        fly_mission(POLICY, gates=100000, timeout_s=4.0)
+        fly_mission(POLICY, gates=100000, timeout_s=20.0)  # room for a slow start on a busy machine
     assert len(started) == 1
     assert started[0].returncode is not None and _gone(started[0].pid)
 

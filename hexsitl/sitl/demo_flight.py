@@ -37,6 +37,7 @@ ACK_WAIT, ACK_TRIES = 1.0, 5  # s per try, tries (the vehicle answers at once; U
 SETTLE_MS = 2000  # simulated ms after reaching Hold (within 0.15 m) at which the takeoff altitude is read
 STOP_GRACE = 10.0  # s between SIGTERM and SIGKILL
 LANDED_ALTITUDE = 0.1  # m above home that counts as on the ground
+AT_REST = 0.2  # m/s: Hold has stopped the body (before Land is commanded)
 
 
 def _last_line(log) -> str:
@@ -323,6 +324,11 @@ def _fly(gs: _GroundStation, items, route, home: Home, gates: int, takeoff_alt: 
     gs.set_mode(FlightMode.HOLD)
     gs.wait_mode(FlightMode.HOLD, True, "Hold after the gates")
     gs.events.append("holding")
+    # a racing policy hands over at speed: land only once Hold has brought the body to rest,
+    # as a pilot would (Land descends where it starts, it does not brake)
+    gs.wait("the vehicle at rest in Hold", "LOCAL_POSITION_NED",
+            lambda p: math.sqrt(p.vx * p.vx + p.vy * p.vy + p.vz * p.vz) < AT_REST)
+    gs.events.append("at rest")
     gs.set_mode(FlightMode.LAND)
     gs.wait_mode(FlightMode.LAND, True, "the Land mode")
     gs.events.append("landing")

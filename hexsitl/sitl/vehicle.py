@@ -58,7 +58,7 @@ class Vehicle:
         self.dt = float(self.config.dt)
         self.n = int(simulator.nu)
         self.idle = 0.25 * np.asarray(controller.hover_result.u, dtype=float)
-        self.mission = mission
+        self.mission = self._own_geometry(mission)
         self.battery = battery if battery is not None else Battery()
         self.events: list = []
         self.terminated: str | None = None
@@ -226,7 +226,7 @@ class Vehicle:
 
     def set_mission(self, mission) -> None:
         """Replace the mission (None: clear it); a mission in flight restarts at its first gate."""
-        self.mission = mission
+        self.mission = mission = self._own_geometry(mission)
         self.tracker = GateTracker(mission.track) if mission is not None else None
         self.mission_state = "not started"
         if self.mode is FlightMode.MISSION:
@@ -290,6 +290,21 @@ class Vehicle:
         self.setpoint = ramp(self.setpoint, self.goal, self.dt, p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"],
                              p["MPC_LAND_SPEED"])
         return self.ctrl.command(self.state, self.setpoint, self.yaw_sp)
+
+    def _own_geometry(self, mission):
+        """The mission, its gates snapped to the policy's own track when they are those gates.
+
+        A ground station sends waypoints as 1e-7 degree integers (about 1 cm), so the policy's
+        own track comes back a few millimetres off; learned racing policies can be that
+        sensitive (docs/sitl.md). Gates within 5 cm of the policy's, in order, with the same
+        looping, are replaced by the policy's exact gates; everything else stays as uploaded.
+        """
+        own = getattr(getattr(self.pilot, "info", None), "track", None)
+        if mission is None or own is None or own.loop != mission.track.loop or not _same_gates(own, mission.track):
+            return mission
+        import dataclasses
+
+        return dataclasses.replace(mission, track=dataclasses.replace(mission.track, gates=own.gates))
 
     def entry_point(self) -> np.ndarray:
         """(3,) NED point where the policy takes over: ENTRY_OFFSET before the target gate,
