@@ -176,3 +176,56 @@ def test_failsafe_reported_over_mavlink(tmp_path):
         server.close()
         gcs.close()
     assert "flight terminated" in (tmp_path / "f.jsonl").read_text()
+
+
+def _uploaded(track):
+    """The mission a ground station's upload of `track` becomes (1e-7 degree integer waypoints)."""
+    items = Mission.from_track(track, Home()).items
+    return Mission.from_items(items, Home(), track.loop, 1000.0)
+
+
+def test_an_upload_of_the_policys_own_track_flies_its_exact_gates():
+    from hexsitl.tracks import Gate, Track
+
+    circle = load_track("circle")
+    uploaded = _uploaded(circle)
+    quantised = np.abs(uploaded.track.gate_positions - circle.gate_positions).max()
+    assert 1e-4 < quantised < 0.02  # the upload moved the gates by millimetres
+    v = make_vehicle(mission=False)
+    v.set_mission(uploaded)
+    assert np.array_equal(v.mission.track.gate_positions, circle.gate_positions)
+    assert v.mission.items == uploaded.items and v.mission.gate_seq == uploaded.gate_seq
+    # other gates (shifted 0.5 m) are flown as uploaded
+    shifted = Track(name="shifted", gates=tuple(Gate((g.position[0] + 0.5, *g.position[1:]), g.yaw, g.size)
+                                               for g in circle.gates),
+                    bounds_min=circle.bounds_min, bounds_max=circle.bounds_max,
+                    start_position=circle.start_position, start_yaw=circle.start_yaw, loop=True)
+    other = _uploaded(shifted)
+    v.set_mission(other)
+    assert np.array_equal(v.mission.track.gate_positions, other.track.gate_positions)
+
+
+def test_the_policy_takes_over_at_rest_at_its_start_or_before_the_target_gate():
+    from hexsitl.sitl.vehicle import ENTRY_OFFSET, ENTRY_SETTLED
+
+    circle = load_track("circle")
+    v = make_vehicle(mission=False)
+    v.set_mission(_uploaded(circle))
+    take_off(v)
+    assert v.start_mission() is CommandResult.ACCEPTED and v.phase == "approach"
+    np.testing.assert_allclose(v.entry_point(), circle.start_position)  # the fitness flight's start
+    assert run(v, 20, lambda v: v.phase == "policy")
+    assert np.linalg.norm(v.state[0:3] - circle.start_position) < ENTRY_SETTLED
+    assert np.linalg.norm(v.state[3:6]) < ENTRY_SETTLED
+    # a mission that is not the policy's track: 1 m before its first gate, against the normal
+    v = make_vehicle(mission=False)
+    square = [(2.0, 0.0, -2.0), (2.0, 2.0, -2.0), (0.0, 2.0, -2.0)]
+    from hexsitl.tracks import Gate, Track
+
+    track = Track(name="square", gates=tuple(Gate(p, 0.0, 2.0) for p in square), bounds_min=(-4, -4, -4),
+                  bounds_max=(6, 6, -0.3), start_position=(0.0, 0.0, -2.0), start_yaw=0.0, loop=True)
+    v.set_mission(_uploaded(track))
+    take_off(v)
+    v.start_mission()
+    gate = v.mission.track.gate_positions[0]
+    np.testing.assert_allclose(v.entry_point(), gate - ENTRY_OFFSET * v.mission.track.gate_normals[0])
