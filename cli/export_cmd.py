@@ -1,4 +1,4 @@
-"""`hexsitl export ...`: a group whose formats (onnx, fmu, px4) live one per module."""
+"""`hexsitl export ...`: a group whose formats (onnx, fmu, px4, mjcf) live one per module."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ FORMATS = {
     "onnx": "hexsitl.cli.export_onnx:onnx_cmd",
     "fmu": "hexsitl.cli.export_fmu:fmu_cmd",
     "px4": "hexsitl.cli.export_px4:px4_cmd",
+    "mjcf": "hexsitl.cli.export_mjcf:mjcf_cmd",
 }
 
 
@@ -26,4 +27,4 @@ class _Formats(click.Group):
 
 @click.group(cls=_Formats)
 def export():
-    """Export policies (ONNX), bodies (FMU) and PX4 airframe parameters."""
+    """Export policies (ONNX), bodies (FMU, MuJoCo MJCF) and PX4 airframe parameters."""
