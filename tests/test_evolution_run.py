@@ -32,6 +32,11 @@ CONFIG = EvolutionConfig(track="circle", mu=4, lambda_=4, generations=2, steps=1
                          seed=5, evaluator="test_evolution_standin:evaluate",
                          hover_test="test_evolution_standin:hover")
 
+INHERIT = CONFIG.replace(inherit=True, inherit_steps=40, fresh_initial_best=True, generations=3)
+INHERIT_CLI = [*TINY[:TINY.index("--generations")], "--generations", "3",
+               *TINY[TINY.index("--generations") + 2:], "--inherit", "--inherit-steps", "40",
+               "--set", "fresh_initial_best=true"]
+
 
 def invoke(*args):
     result = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
@@ -255,14 +260,21 @@ def test_resume_refuses_result_options_and_out_refuses_an_existing_run(tmp_path,
     assert summarise(run) == reference[1]
 
 
-def test_ray_backend_equals_local(tmp_path, reference, monkeypatch):
+def test_ray_backend_equals_local(tmp_path, reference, inherit_reference, monkeypatch):
+    """Ray (one local instance for both runs) gives the local result, with inheritance too: the
+    parent's policy folder is shipped to the worker."""
     ray = pytest.importorskip("ray")
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         run = evolve(CONFIG, tmp_path / "run", ExecutionConfig(backend="ray"))
+        warm = evolve(INHERIT, tmp_path / "warm", ExecutionConfig(backend="ray"))
     finally:
         ray.shutdown()
+    assert summarise(warm) == inherit_reference[1]
+    for i in inherit_reference[1]["individuals"]:
+        assert ((warm / i["out_dir"] / "model.zip").read_bytes()
+                == (inherit_reference[0] / i["out_dir"] / "model.zip").read_bytes())
     assert summarise(run) == reference[1]
     files = sorted(p.relative_to(run).as_posix() for p in run.rglob("*") if p.is_file() and "sqlite" not in p.name)
     ref_files = sorted(p.relative_to(reference[0]).as_posix() for p in reference[0].rglob("*")
@@ -334,12 +346,6 @@ def test_one_writer_per_run(tmp_path):
 
 
 # -- warm-start inheritance, tie-breaks, the initial population's best ----------------------------
-INHERIT = CONFIG.replace(inherit=True, inherit_steps=40, fresh_initial_best=True, generations=3)
-INHERIT_CLI = [*TINY[:TINY.index("--generations")], "--generations", "3",
-               *TINY[TINY.index("--generations") + 2:], "--inherit", "--inherit-steps", "40",
-               "--set", "fresh_initial_best=true"]
-
-
 @pytest.fixture(scope="module")
 def inherit_reference(tmp_path_factory):
     run = tmp_path_factory.mktemp("inherit") / "run"
@@ -443,3 +449,4 @@ def test_lab_preset_inheritance_and_repeats_are_settable_from_the_cli_and_saved(
     assert cfg.train_options_dict == {"keep_best_every": 1_000_000, "random_gate": 0.75}
     result = CliRunner().invoke(cli, ["evolve", "--resume", str(run), "--no-inherit"])
     assert result.exit_code != 0 and "--inherit cannot change on --resume" in str(result.exception)
+

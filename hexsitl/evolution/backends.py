@@ -12,6 +12,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 from hexsitl.errors import HexsitlError, TrainingError
 from hexsitl.evolution.config import Backend, ExecutionConfig
@@ -113,9 +114,26 @@ class LocalBackend:
         self._pool.shutdown(wait=True)
 
 
-def _ray_task(evaluator: str, task: IndividualTask, window: int) -> Finished:
+def _ray_task(evaluator: str, task: IndividualTask, window: int, warm: bytes | None = None) -> Finished:
+    """A training on a Ray worker; `warm`: the zipped policy folder an inheriting task starts from."""
     set_thread_count(task.threads)
-    return run_task(evaluator, task, window, ship=True)
+    if warm is None:
+        return run_task(evaluator, task, window, ship=True)
+    import dataclasses
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="hexsitl-warm-") as folder:
+        unpack_artefacts(warm, folder)
+        return run_task(evaluator, dataclasses.replace(task, warm_start=folder), window, ship=True)
+
+
+def _warm_artefacts(task: IndividualTask) -> bytes | None:
+    """The parent's policy folder of an inheriting task, zipped for a worker on another machine."""
+    if task.warm_start is None:
+        return None
+    from hexsitl.evolution.evaluator import zip_dir
+
+    return zip_dir(Path(task.warm_start))
 
 
 class RayBackend:
@@ -139,7 +157,8 @@ class RayBackend:
 
     def run(self, tasks: Sequence[IndividualTask]) -> Iterator[tuple[IndividualTask, Finished]]:
         ray = self._ray
-        self._pending = pending = {self._remote.remote(self.evaluator, t, self.window): t for t in tasks}
+        self._pending = pending = {self._remote.remote(self.evaluator, t, self.window, _warm_artefacts(t)): t
+                                   for t in tasks}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
             for ref in done:

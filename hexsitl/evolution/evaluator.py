@@ -142,7 +142,8 @@ def _relative(path, root: Path, key: str) -> str | None:
         raise TrainingError(f"{key}: evaluator wrote {p} outside its folder {root}") from None
 
 
-def _zip_dir(root: Path) -> bytes:
+def zip_dir(root: Path) -> bytes:
+    """Every file under `root`, zipped (names relative to root)."""
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
         for file in sorted(root.rglob("*")):
@@ -207,7 +208,7 @@ def _run_task(evaluator: str, task: IndividualTask, window: int, ship: bool) -> 
                           model_path=_relative(outcome.model_path, work, task.key),
                           normalisation_path=_relative(outcome.normalisation_path, work, task.key),
                           extra=to_jsonable(outcome.extra or {}))
-        artefacts = _zip_dir(work) if ship else None
+        artefacts = zip_dir(work) if ship else None
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
