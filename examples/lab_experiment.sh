@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The lab-scale experiment behind docs/results.md ("Lab preset"): the lab preset on circle and
 # figure8 (different run seeds), both starting around the standard hexacopter with warm-start
-# inheritance, then a cold circle run with the same seed (inheritance off, 2 generations, no fresh
+# inheritance, then a cold circle run with the same seed (inheritance off, 1 generation, no fresh
 # seeds: the search alone) for the cold vs warm fitness per CPU-hour
 # and the reports. Every step resumes where a stopped run left off: rerun the
 # script after a crash, a kill or the end of a session and it continues.
@@ -32,7 +32,7 @@ for step in $STEPS; do
         circle) evolve "$OUT/lab-circle" --task circle --seed 1 --physics paper --init around:hexacopter --inherit ;;
         figure8) evolve "$OUT/lab-figure8" --task figure8 --seed 2 --physics paper --init around:hexacopter --inherit ;;
         circle-cold) evolve "$OUT/lab-circle-cold" --task circle --seed 1 --physics paper --init around:hexacopter \
-            --no-inherit --generations 2 --fresh-seeds 0 ;;
+            --no-inherit --generations 1 --fresh-seeds 0 ;;
         report)
             runs=()
             for r in lab-circle lab-figure8 lab-circle-cold; do [ -f "$OUT/$r/run.sqlite" ] && runs+=("$OUT/$r"); done
