@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from hexsitl.evolution.seeds import Stream, derive_seed
+
 
 class TaskKind(str, Enum):
     """What a training is for."""
@@ -71,8 +73,6 @@ class IndividualTask:
         """Training seed of repeat `repeat` (repeat 0 uses the task's own seed)."""
         if repeat == 0:
             return self.seed
-        from hexsitl.evolution.seeds import Stream, derive_seed
-
         return derive_seed(self.seed, Stream.REPEAT, repeat)
 
     def genome_array(self) -> np.ndarray:
