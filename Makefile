@@ -17,7 +17,7 @@ $(BIN)/hexsitl: pyproject.toml
 install: $(BIN)/hexsitl
 
 demo: install
-	$(BIN)/hexsitl demo
+	$(BIN)/hexsitl demo --force
 
 test: install
 	$(BIN)/python -m pytest -q

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import click
 import numpy as np
 
+from hexsitl.atomic import check_file_target, output_file
+from hexsitl.cli.options import PNG, force_option
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.hover import hover as hover_test
 
@@ -20,19 +21,23 @@ def airframe():
 
 @airframe.command()
 @click.argument("model", metavar="MODEL")
-@click.option("--png", type=click.Path(dir_okay=False, path_type=Path),
-              help="Also draw the body (top and isometric views) to this PNG.")
+@click.option("--png", type=click.Path(dir_okay=False),
+              help="Also draw the body (top and isometric views) to this new .png file.")
+@force_option("the --png file")
 @click.option("--json", "as_json", is_flag=True, help="Print the description as JSON instead of a summary.")
 @click.option("--allow-collisions", is_flag=True, help="Load a file even if its motor boxes collide.")
-def show(model, png, as_json, allow_collisions):
+def show(model, png, force, as_json, allow_collisions):
     """Describe MODEL (a bundled airframe name or a path to an airframe TOML file):
     mass, CG, inertia, hover command, thrust-to-weight and motor collisions."""
+    if png is not None:
+        check_file_target(png, force=force, suffixes=PNG)
     body = Airframe.load(model, allow_collisions=True if allow_collisions else None)
     hover = hover_test(body)
     if png is not None:
         from hexsitl.models.plot import describe, save_airframe_png
 
-        save_airframe_png(body, png, title=f"{describe(body)}\n{_hover_line(hover)}")
+        with output_file(png, force=force, suffixes=PNG) as tmp:
+            save_airframe_png(body, tmp, title=f"{describe(body)}\n{_hover_line(hover)}")
     if as_json:
         click.echo(json.dumps(_summary(body, hover, png), indent=2))
         return

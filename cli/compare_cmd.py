@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from hexsitl.cli.options import Finite, force_option, start_new
 from hexsitl.cli.progress import TrainingsBar
 from hexsitl.errors import ConfigError
 
@@ -47,13 +48,14 @@ class _Display(TrainingsBar):
 @click.option("--workers", type=click.IntRange(0), default=0, help="Local trainings at once (0: cores/threads).")
 @click.option("--address", metavar="ADDR", help="Ray cluster address (with --backend ray).")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), help="New comparison folder.")
+@force_option("the --out folder (a comparison or anything else)")
 @click.option("--resume", "resume_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Continue (or re-report) the comparison in this folder.")
-@click.option("--alpha", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
+@click.option("--alpha", type=Finite(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
               help="Significance level of the verdicts (Holm-adjusted).")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, evaluator, sets, backend, workers,
-            address, out, resume_dir, alpha, quiet):
+            address, out, force, resume_dir, alpha, quiet):
     """Train every design K times on every task and compare them with the standard hexacopter.
 
     Writes OUT/report/: radar plots of max and median fitness, box plots of fitness, lap time and
@@ -63,7 +65,7 @@ def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, ev
     from hexsitl.cli.evolve_cmd import _parse_set
     from hexsitl.evolution.config import DEFAULT_EVALUATOR, ExecutionConfig
     from hexsitl.reports.compare import run_compare, start_compare
-    from hexsitl.reports.compare_config import build_config
+    from hexsitl.reports.compare_config import CONFIG_NAME, build_config
     from hexsitl.reports.compare_report import write_compare_report
 
     if (out is None) == (resume_dir is None):
@@ -71,6 +73,8 @@ def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, ev
     ctx = click.get_current_context()
     execution = ExecutionConfig(backend=backend, workers=workers, address=address)
     if resume_dir is not None:
+        if force:
+            raise ConfigError("--force replaces an --out folder; a --resume continues a comparison and replaces nothing")
         fixed = [f"--{n}" if n != "sets" else "--set" for n in ("designs", "tasks", "repeats", "steps", "physics",
                                                                   "threads", "seed", "baseline", "evaluator", "sets")
                  if ctx.get_parameter_source(n) is not click.core.ParameterSource.DEFAULT]
@@ -89,7 +93,7 @@ def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, ev
         config = build_config(names, baseline, tasks=tuple(_split([tasks])), repeats=repeats, steps=steps,
                               physics=physics, threads=threads, seed=seed,
                               evaluator=evaluator or DEFAULT_EVALUATOR, **extra)
-        start_compare(out, config)
+        start_new(out, force, lambda folder: start_compare(folder, config), "a comparison", CONFIG_NAME)
         folder = out
     display = _Display(not quiet)
     try:

@@ -6,12 +6,16 @@ from pathlib import Path
 
 import click
 
+from hexsitl.cli.options import force_option
+
 
 #: the final controller training of the best body (env steps, torch threads: one, because two OpenMP
 #: threads collapse when another process holds a core)
 FINAL_STEPS, FINAL_THREADS = 3_000_000, 1
 #: simulated seconds the SITL vehicle races its mission (the evaluation flight's 12 s)
 SITL_MISSION_S = 12.0
+#: MISSION_ITEM_REACHED count at which the ground station would stop early (the time decides)
+SITL_GATE_CAP = 10_000
 
 
 def _section(title: str):
@@ -51,16 +55,27 @@ def demo_config(track: str, steps: int | None = None, generations: int | None = 
 
 
 @click.command()
-@click.option("--out", "out_dir", type=click.Path(), default="demo-out", show_default=True)
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="demo-out", show_default=True)
+@force_option("the --out folder (a previous demo's output)")
 @click.option("--track", default="circle", show_default=True)
 @click.option("--steps", type=click.IntRange(1), default=None, help="PPO steps per new body (default 6 M).")
 @click.option("--generations", type=click.IntRange(0), default=None, help="Generations (default 2).")
 @click.option("--workers", type=int, default=0, show_default=True, help="Concurrent trainings (0 = cores).")
 @click.option("--sitl/--no-sitl", default=True, show_default=True, help="Fly the result as a MAVLink vehicle.")
-def demo(out_dir, track, steps, generations, workers, sitl):
+def demo(out_dir, force, track, steps, generations, workers, sitl):
     """Hover and fly the standard hexacopter, evolve bodies on TRACK (a small run around the
     hexacopter), compare the best with the baseline, train its controller on, export it (ONNX,
     FMU, PX4) and race it as a MAVLink vehicle from a ground station."""
+    from hexsitl.atomic import check_folder_target, output_folder
+
+    check_folder_target(out_dir, force=force)
+    with output_folder(out_dir, force=force) as out:
+        _run(Path(out), Path(out_dir), track, steps, generations, workers, sitl)
+    click.secho(f"\ndemo finished: everything is in {out_dir}", bold=True)
+
+
+def _run(out: Path, shown: Path, track, steps, generations, workers, sitl) -> None:
+    """The demo's steps, writing into `out` (a staging folder) and naming files by `shown`."""
     import numpy as np
 
     from hexsitl.evolution.config import ExecutionConfig
@@ -78,8 +93,6 @@ def demo(out_dir, track, steps, generations, workers, sitl):
     from hexsitl.tracks import Track
     from hexsitl.tracks.plot import save_track_png
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
 
     _section("1. the standard hexacopter")
     base = Airframe.load("hexacopter")
@@ -97,10 +110,6 @@ def demo(out_dir, track, steps, generations, workers, sitl):
     _section(f"3. evolution on {track}: every body learns its controller with PPO")
     config = demo_config(track, steps, generations)
     run_dir = out / "evolution"
-    if run_dir.exists():
-        import shutil
-
-        shutil.rmtree(run_dir)
     click.echo(f"mu={config.mu} lambda={config.lambda_} generations={config.generations}, starting around the "
                f"hexacopter, {config.steps / 1e6:g} M PPO steps per new body, {config.inherit_steps / 1e6:g} M for "
                f"offspring that inherit their parent's controller; {config.physics} physics; "
@@ -132,7 +141,7 @@ def demo(out_dir, track, steps, generations, workers, sitl):
     save_airframe_png(best, out / "best.png", title=f"best body on {track}")
     h = hover(best)
     click.echo(f"mass {best.mass:.3f} kg, hover attitude (deg) {np.round(np.degrees(h.euler), 1).tolist()}, "
-               f"thrust-to-weight {h.thrust_to_weight:.2f}; drawing -> {out / 'best.png'}")
+               f"thrust-to-weight {h.thrust_to_weight:.2f}; drawing -> {shown / 'best.png'}")
     final = TrainConfig(steps=FINAL_STEPS, seed=config.seed, physics=config.physics, threads=FINAL_THREADS,
                         keep_best_every=FINAL_STEPS // 6, **{k: v for k, v in config.train_options_dict.items()
                                                             if k != "keep_best_every"})
@@ -145,23 +154,25 @@ def demo(out_dir, track, steps, generations, workers, sitl):
     save_track_png(Track.load(track), out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds)
     click.echo(f"evaluation flight (12 s from the start): {_gates(ev.gates)}, {_lap(ev.lap_time)}, "
                f"{'crashed (' + ev.crash.replace('_', ' ') + ')' if ev.crashed else 'no crash'}; "
-               f"trajectory -> {out / 'best-flight.png'}")
+               f"trajectory -> {shown / 'best-flight.png'}")
 
     _section("5. exports")
     onnx_path = export_onnx(best_dir, out / "best.onnx")
-    click.echo(f"ONNX controller -> {onnx_path} (flies {evaluate(onnx_path).gates} gates with onnxruntime)")
+    click.echo(f"ONNX controller -> {shown / 'best.onnx'} (flies {_gates(evaluate(onnx_path).gates)} with "
+               "onnxruntime)")
     if h.feasible:
-        click.echo(f"PX4 parameters -> {export_px4(best, out / 'best.params').path}")
-    click.echo(f"FMU -> {export_fmu(best, out / 'best.fmu').path}")
+        export_px4(best, out / "best.params")
+        click.echo(f"PX4 parameters -> {shown / 'best.params'}")
+    export_fmu(best, out / "best.fmu")
+    click.echo(f"FMU -> {shown / 'best.fmu'}")
 
     if sitl:
         _section("6. the result as a MAVLink vehicle (pymavlink ground station, fast mode)")
         from hexsitl.sitl.demo_flight import fly_mission
 
-        r = fly_mission(onnx_path, gates=4, mission_s=SITL_MISSION_S)
+        r = fly_mission(onnx_path, gates=SITL_GATE_CAP, mission_s=SITL_MISSION_S)
         click.echo(f"heartbeat {r['heartbeat']}; takeoff to {r['takeoff_altitude']:.2f} m; the model-based "
-                   f"controller brings it to the track's start, then the policy races for {SITL_MISSION_S:g} s "
-                   f"of simulated time")
+                   f"controller brings it to rest at the track's start, then the policy races; the mission "
+                   f"runs {SITL_MISSION_S:g} s of simulated time, the approach included")
         click.echo(f"{r['gates_reached']} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: "
                    f"{ev.gates}); landed {r['landed']}, disarmed {r['disarmed']}")
-    click.secho(f"\ndemo finished: everything is in {out}", bold=True)

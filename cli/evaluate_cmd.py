@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from hexsitl.atomic import check_file_target, output_file
+from hexsitl.cli.options import PNG, force_option
 from hexsitl.cli.progress import emit
 
 
@@ -12,12 +14,16 @@ from hexsitl.cli.progress import emit
 @click.option("--track", default=None, help="Track name or path (default: the training track).")
 @click.option("--model", "model", default=None, help="Airframe override (default: the policy's).")
 @click.option("--crash-means-zero", is_flag=True, help="The public code's rule: a crash scores 0.")
-@click.option("--png", type=click.Path(), default=None, help="Plot the flown trajectory (top view, by speed).")
+@click.option("--png", type=click.Path(dir_okay=False), default=None,
+              help="Plot the flown trajectory (top view, by speed) to this new .png file.")
+@force_option("the --png file")
 @click.option("--json", "as_json", is_flag=True)
-def evaluate(policy, track, model, crash_means_zero, png, as_json):
+def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
     """Fly POLICY (a training folder or policy.onnx) for 12 s from the start and count gates."""
     from hexsitl.learning import evaluate as run_eval
 
+    if png:
+        check_file_target(png, force=force, suffixes=PNG)  # before the flight
     result = run_eval(policy, track, crash_means_zero=crash_means_zero, airframe=model)
     data = result.to_dict()
     if png:
@@ -36,9 +42,20 @@ def evaluate(policy, track, model, crash_means_zero, png, as_json):
             else:
                 trk = str(p / TRACK)
         _, trk = resolve_inputs("hexacopter", trk)
-        save_track_png(trk, png, trajectory=result.trajectory, speeds=result.speeds)
+        with output_file(png, force=force, suffixes=PNG) as tmp:
+            save_track_png(trk, tmp, trajectory=result.trajectory, speeds=result.speeds, subtitle=_outcome(result))
         data["png"] = png
     emit(data, as_json, lambda d: click.echo(
         f"gates {d['gates']}  lap time {d['lap_time'] if d['lap_time'] is None else round(d['lap_time'], 2)} s  "
         f"max reward {d['max_reward'] if d['max_reward'] is None else round(d['max_reward'], 2)}  "
         f"crashed {d['crashed']} ({d['crash']})"))
+
+
+def _outcome(result) -> str:
+    """The flight's result in words, for the figure's title."""
+    from hexsitl.learning.evaluate import evaluation_config
+
+    seconds = result.steps * evaluation_config("realistic").physics.dt
+    end = f"crashed ({result.crash.replace('_', ' ')})" if result.crashed else result.crash.replace("_", " ")
+    lap = "" if result.lap_time is None else f", lap {result.lap_time:.2f} s"
+    return f"{result.gates} gates in {seconds:.2f} s{lap}; {end}"

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from hexsitl.cli.options import force_option, start_new
 from hexsitl.cli.progress import TrainingsBar
 from hexsitl.errors import ConfigError
 
@@ -98,12 +99,13 @@ class EvolutionDisplay(TrainingsBar):
 @click.option("--workers", type=click.IntRange(0), default=0, help="Local trainings at once (0: cores/threads).")
 @click.option("--address", metavar="ADDR", help="Ray cluster address (with --backend ray).")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), help="New run folder.")
+@force_option("the --out folder (a run or anything else)")
 @click.option("--resume", "resume_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Continue the run in this folder.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics, threads, seed,
            fresh_seeds, inherit, inherit_steps, repeats, init, evaluator, hover_test, sets, backend,
-           workers, address, out, resume_dir, quiet):
+           workers, address, out, force, resume_dir, quiet):
     """Evolve bodies for a track: (mu + lambda) ES, each body learning its controller with PPO.
 
     Start with --out RUN; continue a stopped run (Ctrl-C, kill, crash) with --resume RUN.
@@ -120,6 +122,8 @@ def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics,
         raise ConfigError("give exactly one of --out RUN (a new run) or --resume RUN")
     execution = ExecutionConfig(backend=backend, workers=workers, address=address)
     if resume_dir is not None:
+        if force:
+            raise ConfigError("--force replaces an --out folder; a --resume continues a run and replaces nothing")
         fixed = [f"--{k.rstrip('_').replace('_', '-')}" for k, v in options.items() if v is not None]
         fixed += ["--preset"] * (preset is not None) + ["--config"] * (config_file is not None)
         fixed += ["--set"] * bool(sets)
@@ -128,7 +132,7 @@ def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics,
         run_dir = resume_dir
     else:
         config = _build_config(preset, config_file, options, _parse_set(sets))
-        start_run(out, config).close()
+        start_new(out, force, lambda folder: start_run(folder, config).close(), "a run")
         run_dir = out
     display = EvolutionDisplay(not quiet)
     try:

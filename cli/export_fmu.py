@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
+
+from hexsitl.atomic import check_file_target, output_file
+from hexsitl.cli.options import force_option
 
 
 @click.command("fmu")
 @click.argument("model", metavar="MODEL")
-@click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path),
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Output .fmu file.")
+@force_option("the --out file")
 @click.option("--physics", type=click.Choice(["realistic", "paper"]), default="realistic",
               show_default=True, help="Which of hexsitl's physics the FMU simulates.")
 @click.option("--kind", type=click.Choice(["cs", "me", "both"]), default="cs", show_default=True,
@@ -21,7 +23,7 @@ import click
 @click.option("--inertia-clamp/--no-inertia-clamp", default=None,
               help="The public code's 0.01 kg m^2 inertia floor (default: on for paper, off for realistic).")
 @click.option("--identifier", default=None, help="modelIdentifier (C identifier); default hexsitl_<name>.")
-def fmu_cmd(model, out, physics, kind, dt, substeps, inertia_clamp, identifier):
+def fmu_cmd(model, out, force, physics, kind, dt, substeps, inertia_clamp, identifier):
     """Export MODEL (airframe name or TOML path) as an FMI 2.0 FMU, compiled with gcc."""
     from hexsitl.exporters.fmu import FmuConfig, export_fmu
     from hexsitl.models.airframe import Airframe
@@ -29,8 +31,11 @@ def fmu_cmd(model, out, physics, kind, dt, substeps, inertia_clamp, identifier):
 
     phys = PhysicsConfig(physics=physics, dt=dt, substeps=substeps, inertia_clamp=inertia_clamp)
     config = FmuConfig(kind=kind, physics=phys, model_identifier=identifier)
-    result = export_fmu(Airframe.load(model), out, config)
+    check_file_target(out, force=force, suffixes=(".fmu",))
+    body = Airframe.load(model)
+    with output_file(out, force=force, suffixes=(".fmu",)) as tmp:
+        result = export_fmu(body, tmp, config)
     for warning in result.warnings:
         click.echo(f"warning: {warning}", err=True)
-    click.echo(f"wrote {result.path} ({result.model_identifier}, {kind}, {physics} physics, "
+    click.echo(f"wrote {out} ({result.model_identifier}, {kind}, {physics} physics, "
                f"{len(result.variables)} variables)")

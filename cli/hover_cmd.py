@@ -7,6 +7,8 @@ import math
 
 import click
 
+from hexsitl.models.genome import MAX_ARMS, MIN_ARMS
+
 MODES = ("free", "level", "reference")
 
 
@@ -14,11 +16,12 @@ MODES = ("free", "level", "reference")
 @click.argument("model", required=False)
 @click.option("--mode", type=click.Choice(MODES), default=None,
               help="free: any attitude (default); level: force straight up; reference: the paper's test.")
-@click.option("--random", "n_random", type=int, default=None, metavar="N",
+@click.option("--random", "n_random", type=click.IntRange(min=1), default=None, metavar="N",
               help="Instead of MODEL, test N uniformly random genomes and report the pass fraction.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random genomes.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the random genomes.")
 @click.option("--reference", is_flag=True, help="Same as --mode reference.")
-@click.option("--arms", "n_arms", type=int, default=6, show_default=True, help="Arms of the random genomes.")
+@click.option("--arms", "n_arms", type=click.IntRange(MIN_ARMS, MAX_ARMS), default=6, show_default=True,
+              help=f"Arms of the random genomes ({MIN_ARMS} to {MAX_ARMS}).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 def hover(model, mode, n_random, seed, reference, n_arms, as_json):
     """Can MODEL hover? MODEL is a bundled airframe name or an airframe TOML path."""

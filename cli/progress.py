@@ -59,6 +59,7 @@ class TrainingsBar:
 
     def __init__(self, enabled: bool):
         self.enabled, self.bar, self.task = enabled, None, None
+        self._last = None
 
     def describe(self, p) -> str:  # pragma: no cover - overridden
         return ""
@@ -66,16 +67,27 @@ class TrainingsBar:
     def __call__(self, p) -> None:
         if not self.enabled:
             return
+        if not stderr_is_tty():
+            self._line(p)
+            return
         if self.bar is None:
+            from rich.console import Console
             from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                                        TimeElapsedColumn, TimeRemainingColumn)
 
             self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                                 TextColumn("trainings"), TimeElapsedColumn(), TextColumn("ETA"),
-                                TimeRemainingColumn(), transient=False)
+                                TimeRemainingColumn(), transient=False, console=Console(stderr=True))
             self.bar.start()
             self.task = self.bar.add_task("", total=p.total, completed=p.done)
         self.bar.update(self.task, completed=p.done, total=p.total, description=self.describe(p))
+
+    def _line(self, p) -> None:
+        """Without a terminal (a log file, a pipe): one plain line per change, nothing cut off."""
+        line = f"{self.describe(p).strip()}  {p.done}/{p.total} trainings"
+        if line != self._last:
+            click.echo(line, err=True)
+            self._last = line
 
     def stop(self) -> None:
         if self.bar is not None:

@@ -6,16 +6,20 @@ from pathlib import Path
 
 import click
 
+from hexsitl.atomic import output_folder
+from hexsitl.cli.options import force_option
+
 
 @click.command()
 @click.argument("runs", nargs=-1, required=True, metavar="RUN [RUN ...]",
                 type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for index.html, the PNG figures and report.json (existing report files are replaced).")
+              help="New folder for index.html, the PNG figures and report.json (written in full at the end).")
+@force_option("the --out folder")
 @click.option("--dpi", type=click.IntRange(30, 600), default=100, show_default=True, help="PNG resolution.")
 @click.option("--window", type=click.IntRange(1), help="Smoothing window of the reward curves in episodes "
               "(default: each run's dynamics_window, capped at a tenth of the episodes).")
-def report(runs, out, dpi, window):
+def report(runs, out, force, dpi, window):
     """Report evolution runs: fitness, diversity and learning dynamics over generations (bands
     across runs of a track), the best bodies, and reward curves of best body vs baseline.
 
@@ -23,5 +27,6 @@ def report(runs, out, dpi, window):
     """
     from hexsitl.reports.report import write_report
 
-    files = write_report(runs, out, dpi=dpi, window=window)
-    click.echo(f"wrote {files.html} ({len(files.figures)} figures, {files.data.name})")
+    with output_folder(out, force=force, protect=runs) as tmp:
+        files = write_report(runs, tmp, dpi=dpi, window=window)
+    click.echo(f"wrote {out / files.html.name} ({len(files.figures)} figures, {files.data.name})")

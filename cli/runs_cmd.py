@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from hexsitl.cli.options import force_option
+
 RUN = click.Path(file_okay=False, exists=True, path_type=Path)
 
 
@@ -57,12 +59,13 @@ def show(run_dir, as_json, timings):
 @runs.command()
 @click.argument("run_dir", metavar="RUN", type=RUN)
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for the best body's training folder (airframe.toml, model, ...).")
-def best(run_dir, out_dir):
+              help="New folder for the best body's training folder (airframe.toml, model, ...).")
+@force_option("the --out folder")
+def best(run_dir, out_dir, force):
     """Write RUN's best body and its policy as a training folder (for evaluate, export, sitl)."""
     from hexsitl.evolution.results import export_best
 
-    path = export_best(run_dir, out_dir)
+    path = export_best(run_dir, out_dir, force=force)
     click.echo(f"wrote {path} (airframe.toml, policy and normalisation)")
 
 

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from hexsitl.atomic import check_file_target
+from hexsitl.cli.options import Finite, force_option
 from hexsitl.errors import ConfigError
 
 
@@ -33,14 +35,17 @@ def _speed(value: str | None) -> float | None:
 @click.option("--home", default="52.334,4.865,0", show_default=True, help="Home LAT,LON,ALT (deg, deg, m AMSL).")
 @click.option("--speed", default=None, help="Real-time factor, or 'max' (as fast as possible, for tests). Default: 1 (or the persisted SIM_SPEED).")
 @click.option("--signing-key", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MAVLink 2 signing key file: unsigned commands and writes are then ignored.")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Flight log (JSON lines); parameters persist next to it.")
-@click.option("--duration", type=float, default=None, help="Stop after this many simulated seconds.")
-def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, duration):
+@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="New flight log (JSON lines, written live); parameters persist next to it.")
+@force_option("the --log file")
+@click.option("--duration", type=Finite(min=0), default=None, help="Stop after this many simulated seconds.")
+def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, force, duration):
     """Run the SITL vehicle until interrupted (Ctrl-C)."""
     from hexsitl.sitl.builder import build_server
     from hexsitl.sitl.geo import Home
     from hexsitl.sitl.status import StatusLine, summary_text
 
+    if log_path is not None:  # written live (tail -f), so refused before anything starts
+        log_path = check_file_target(log_path, force=force)
     links = {k: (None if v is None or v.lower() == "none" else v) for k, v in (("gcs", gcs), ("api", api))}
     server = build_server(policy, model=model, track=track, gcs=links["gcs"], api=links["api"],
                           home=Home.parse(home), speed=_speed(speed), signing_key=signing_key,

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import click
 
+from hexsitl.atomic import check_file_target, output_file
+from hexsitl.cli.options import PNG, force_option
 from hexsitl.tracks import list_tracks, load_track, save_track_png
 
 
@@ -25,14 +26,18 @@ def list_cmd():
 
 @track.command()
 @click.argument("track_ref", metavar="TRACK")
-@click.option("--png", type=click.Path(dir_okay=False, path_type=Path),
-              help="Also draw the track (top view) to this PNG.")
+@click.option("--png", type=click.Path(dir_okay=False),
+              help="Also draw the track (top view) to this new .png file.")
+@force_option("the --png file")
 @click.option("--json", "as_json", is_flag=True, help="Print the track as JSON instead of a summary.")
-def show(track_ref, png, as_json):
+def show(track_ref, png, force, as_json):
     """Summarise TRACK (a bundled track name or a track file's path)."""
+    if png is not None:
+        check_file_target(png, force=force, suffixes=PNG)
     t = load_track(track_ref)
     if png is not None:
-        save_track_png(t, png)
+        with output_file(png, force=force, suffixes=PNG) as tmp:
+            save_track_png(t, tmp)
     if as_json:
         info = {**t.to_dict(), "n_gates": t.n_gates, "length": t.length, "png": str(png) if png else None}
         click.echo(json.dumps(info, indent=2))

@@ -142,6 +142,9 @@ def export_onnx(run_dir, out_path, opset: int = DEFAULT_OPSET) -> Path:
     run_dir = art.check_run_dir(run_dir)
     if opset < 13:
         raise ExportError(f"opset {opset} is too old: hexsitl needs opset >= 13 (Clip with inputs)")
+    newest = require("onnx", "export").defs.onnx_opset_version()
+    if opset > newest:
+        raise ExportError(f"opset {opset} is unknown to the installed onnx package (newest {newest})")
     model = build_graph(weights_from_run(run_dir), opset)
     for key, value in metadata_for(run_dir).items():
         entry = model.metadata_props.add()

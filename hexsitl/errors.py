@@ -11,6 +11,10 @@ class ConfigError(HexsitlError):
     """An invalid combination of settings, detected at construction."""
 
 
+class OutputError(ConfigError):
+    """An output path that cannot be written, or whose writing would destroy what is there."""
+
+
 class FileFormatError(HexsitlError):
     """A malformed input file (airframe, track, run store, ONNX, ...).
 

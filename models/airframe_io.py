@@ -36,6 +36,10 @@ def resolve_airframe_path(name_or_path) -> Path:
     text = str(name_or_path)
     candidate = Path(text)
     if candidate.suffix == ".toml" or candidate.exists() or "/" in text:
+        if candidate.is_dir():
+            hint = (" (a training folder: its body is airframe.toml in it)"
+                    if (candidate / "airframe.toml").is_file() else "")
+            raise AirframeFileError(candidate, None, f"a folder, not an airframe file{hint}")
         if not candidate.is_file():
             raise AirframeFileError(candidate, None, "no such airframe file")
         return candidate

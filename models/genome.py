@@ -30,12 +30,13 @@ def normalise_genome(genome: np.ndarray) -> np.ndarray:
     """Check and canonicalise a genome.
 
     Args:
-        genome: (n, 6) array-like; angles in any range, dir > 0.5 means clockwise.
+        genome: (n, 6) array-like; angles in any range, dir in [0, 1]: above 0.5 clockwise,
+            below counter-clockwise (0.5 itself is ambiguous and refused).
     Returns:
         (n, 6) float64 copy with angles wrapped into [-pi, pi) and dir in {0, 1}.
     Raises:
         AirframeError: wrong shape, non-finite values, arm count outside 3..8 or an arm
-            length outside [0.09, 0.4] m.
+            length outside [0.09, 0.4] m, a dir outside [0, 1] or of 0.5.
     """
     try:
         g = np.array(genome, dtype=float, copy=True)
@@ -53,6 +54,10 @@ def normalise_genome(genome: np.ndarray) -> np.ndarray:
     if out.size:
         i = out[0]
         raise AirframeError(f"genome arm {i} l = {g[i, 0]} m is outside [{lo}, {hi}] m")
+    spin = np.flatnonzero((g[:, 5] < 0.0) | (g[:, 5] > 1.0) | (g[:, 5] == 0.5))
+    if spin.size:
+        i = spin[0]
+        raise AirframeError(f"genome arm {i} dir = {g[i, 5]:g}: expected 1 (cw) or 0 (ccw)")
     g[:, ANGLE_COLUMNS] = wrap_angle(g[:, ANGLE_COLUMNS])
     g[:, 5] = (g[:, 5] > 0.5).astype(float)
     return g

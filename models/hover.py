@@ -30,7 +30,7 @@ import numpy as np
 
 from hexsitl.errors import ConfigError, HoverError
 from hexsitl.models.airframe import GRAVITY, Airframe
-from hexsitl.models.genome import random_genome
+from hexsitl.models.genome import MAX_ARMS, MIN_ARMS, random_genome
 from hexsitl.models.hover_vertices import level_vertices, moment_margins, zero_moment_vertices
 
 #: tolerances a returned hover command meets (docs/conventions.md, "Static hover test")
@@ -174,6 +174,10 @@ def _solve(Bf, Bm, F, start, lo, weights, g_force, g_vec) -> np.ndarray:
     p = np.concatenate([(Bf / F).ravel(order="F"), (Bm / F).ravel(order="F"), weights])
     lbg = np.concatenate([[0.0, 0.0, 0.0], [g_force[0]], g_vec[0]])
     ubg = np.concatenate([[0.0, 0.0, 0.0], [g_force[1]], g_vec[1]])
+    if np.count_nonzero(lbg == ubg) > n:  # more equalities than rotors (level mode below 6 rotors):
+        # one ulp of room on the force rows, so CasADi does not warn the NLP is overconstrained
+        eq = lbg[4:] == ubg[4:]
+        ubg[4:] = np.where(eq, np.nextafter(ubg[4:], np.inf), ubg[4:])
     sol = _solver(n)(x0=start, p=p, lbx=np.broadcast_to(lo, (n,)), ubx=np.ones(n), lbg=lbg, ubg=ubg)
     return np.clip(np.asarray(sol["x"]).ravel(), lo, 1.0)
 
@@ -319,6 +323,10 @@ def hover_pass_rate(n: int, seed: int = 0, mode="free", n_arms: int = 6) -> dict
     mode = HoverMode.parse(mode)
     if n < 1:
         raise ConfigError(f"the number of random genomes must be positive, got {n}")
+    if not MIN_ARMS <= n_arms <= MAX_ARMS:
+        raise ConfigError(f"random genomes have {MIN_ARMS}..{MAX_ARMS} arms, got {n_arms}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"the seed must be a non-negative whole number, got {seed!r}")
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
     passed = sum(hover_feasible(Airframe.from_genome(random_genome(rng, n_arms)), mode) for _ in range(n))

@@ -450,3 +450,15 @@ def test_lab_preset_inheritance_and_repeats_are_settable_from_the_cli_and_saved(
     result = CliRunner().invoke(cli, ["evolve", "--resume", str(run), "--no-inherit"])
     assert result.exit_code != 0 and "--inherit cannot change on --resume" in str(result.exception)
 
+
+
+@pytest.mark.parametrize("option, spec", [("--evaluator", "os:getcwd"), ("--hover-test", "os.path:join")])
+def test_a_plugin_of_the_wrong_kind_is_refused_before_the_run_folder_exists(tmp_path, option, spec):
+    from hexsitl.cli.main import main
+
+    args = [a for a in TINY]
+    i = args.index(option)
+    args[i + 1] = spec
+    with pytest.raises(SystemExit) as exit_:
+        main(["evolve", *args, "--out", str(tmp_path / "run"), "--quiet"])
+    assert exit_.value.code == 2 and not (tmp_path / "run").exists()

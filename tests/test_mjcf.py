@@ -357,7 +357,7 @@ def test_infeasible_body_exports_with_a_warning(tmp_path, capsys):
     (["hexacopter", "--physics", "quantum"], "unknown physics 'quantum'"),
     (["no_such_body"], "unknown airframe"),
     (["hexacopter", "--track", "no_such_track"], "track"),
-    (["hexacopter", "--substeps", "0"], "substeps must be a positive integer"),
+    (["hexacopter", "--substeps", "0"], "--substeps"),
 ])
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, words):
     code, _, err = _run_cli(["export", "mjcf", *args, "--out", str(tmp_path / "x.xml")], capsys)

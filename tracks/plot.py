@@ -33,7 +33,8 @@ def _new_axes(track: Track):
 
 
 def _gate_labels(track: Track) -> dict[tuple[float, float], list[int]]:
-    """Gate numbers keyed by label position (east, north): behind each gate (its approach side), off-centre.
+    """Gate numbers keyed by label position (east, north): just past one end of each gate's bar,
+    on the gate's line and away from the path joining the gates (which runs through the centre).
 
     Gates sharing a label position (the same gate flown twice) share one label, e.g. "1,5".
     """
@@ -41,20 +42,22 @@ def _gate_labels(track: Track) -> dict[tuple[float, float], list[int]]:
     normal = track.gate_normals[:, :2]  # (G, 2) in (north, east)
     tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
     size = track.gate_sizes[:, None]
-    behind = track.gate_positions[:, :2] - 0.25 * size * normal + 0.15 * size * tangent
-    for i, (north, east) in enumerate(behind):
+    end = track.gate_positions[:, :2] + (0.5 * size + 0.2) * tangent
+    for i, (north, east) in enumerate(end):
         labels.setdefault((round(float(east), 6), round(float(north), 6)), []).append(i)
     return labels
 
 
-def plot_track(track: Track, ax=None, trajectory=None, speeds=None):
+def plot_track(track: Track, ax=None, trajectory=None, speeds=None, subtitle: str | None = None):
     """Draw `track` from above on `ax` (a new figure when None) and return the axes.
 
     Horizontal axis: east y [m]; vertical axis: north x [m]. Gates are drawn as bars across their
-    opening with an arrow along the normal (direction of flight) and their number behind them;
+    opening with an arrow along the normal (direction of flight) and their number at one end;
     the dotted line joins the gates in order; the dashed box is the bounds; the star is the start.
-    trajectory: optional (M, 3) NED positions in metres, drawn as a line.
+    trajectory: optional (M, 3) NED positions in metres, drawn as a line over the start marker and
+        ending in a cross (where the flight ended).
     speeds: optional (M,) speeds in m/s colouring the trajectory (adds a colour bar).
+    subtitle: optional second title line (e.g. the result of the flight).
     """
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Rectangle
@@ -81,10 +84,12 @@ def plot_track(track: Track, ax=None, trajectory=None, speeds=None):
               angles="xy", scale_units="xy", scale=1, color=_GATE_COLOUR, width=0.004)
     for (e, n), indices in _gate_labels(track).items():
         ax.annotate(",".join(map(str, indices)), (e, n), ha="center", va="center", fontsize=8,
-                    bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8))
+                    color=_GATE_COLOUR, fontweight="bold", annotation_clip=False,
+                    bbox=dict(boxstyle="round,pad=0.2", facecolor="white", edgecolor=_GATE_COLOUR, alpha=0.9))
 
     x0, y0, _ = track.start_position
-    ax.plot([y0], [x0], marker="*", markersize=14, color=_START_COLOUR, linestyle="none", label="start")
+    ax.plot([y0], [x0], marker="*", markersize=14, color=_START_COLOUR, linestyle="none", label="start",
+            alpha=0.6 if trajectory is not None else 1.0, zorder=2)
 
     if trajectory is not None:
         _draw_trajectory(ax, trajectory, speeds)
@@ -96,7 +101,7 @@ def plot_track(track: Track, ax=None, trajectory=None, speeds=None):
     ax.set_xlabel("east y [m]")
     ax.set_ylabel("north x [m]")
     ax.set_title(f"{track.name}: {track.n_gates} gates{' (loop)' if track.loop else ''}, z = "
-                 f"{_z_range(track)} m (NED)")
+                 f"{_z_range(track)} m (NED)" + (f"\n{subtitle}" if subtitle else ""))
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     return ax
 
@@ -112,15 +117,18 @@ def _draw_trajectory(ax, trajectory, speeds) -> None:
     path = np.asarray(trajectory, dtype=np.float64)
     if path.ndim != 2 or path.shape[1] != 3:
         raise ValueError(f"trajectory must have shape (M, 3), got {path.shape}")
+    if len(path):
+        ax.plot([path[-1, 1]], [path[-1, 0]], marker="X", markersize=9, color="tab:red", linestyle="none",
+                label="end of flight", zorder=5)
     if speeds is None:
-        ax.plot(path[:, 1], path[:, 0], color="tab:blue", linewidth=1.5, label="trajectory")
+        ax.plot(path[:, 1], path[:, 0], color="tab:blue", linewidth=1.5, label="trajectory", zorder=4)
         return
     speeds = np.asarray(speeds, dtype=np.float64)
     if speeds.shape != (len(path),):
         raise ValueError(f"speeds must have shape ({len(path)},) to match the trajectory, got {speeds.shape}")
     points = path[:, [1, 0]]
     segments = np.stack([points[:-1], points[1:]], axis=1)
-    line = LineCollection(segments, cmap="viridis", linewidths=2, label="trajectory")
+    line = LineCollection(segments, cmap="viridis", linewidths=2, label="trajectory", zorder=4)
     line.set_array(0.5 * (speeds[:-1] + speeds[1:]))
     ax.add_collection(line)
     ax.figure.colorbar(line, ax=ax, label="speed [m/s]", shrink=0.8)

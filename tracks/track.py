@@ -68,6 +68,10 @@ def _vec3(value: Any, field: str) -> Vec3:
     return tuple(_number(v, f"{field}[{k}]") for k, v in enumerate(value))
 
 
+#: the largest gate (m) and yaw magnitude (rad) a track may give: beyond them values are typos
+MAX_GATE_SIZE, MAX_YAW = 100.0, 100.0
+
+
 def _table(value: Any, field: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
     """Check that `value` is a table holding all `required` keys and no keys outside `optional`."""
     if not isinstance(value, dict):
@@ -87,9 +91,15 @@ def _gate_values(position: Any, yaw: Any, size: Any, field: str) -> tuple[Vec3, 
     pos = _vec3(position, f"{field}.position")
     yaw_f = _number(yaw, f"{field}.yaw")
     size_f = _number(size, f"{field}.size")
-    if size_f <= 0.0:
-        raise _Invalid(f"{field}.size", f"must be a positive side length in metres, got {size_f}")
-    return pos, yaw_f, size_f
+    if not 0.0 < size_f <= MAX_GATE_SIZE:
+        raise _Invalid(f"{field}.size", f"must be a side length in (0, {MAX_GATE_SIZE:g}] metres, got {size_f}")
+    return pos, _yaw(yaw_f, f"{field}.yaw"), size_f
+
+
+def _yaw(yaw: float, field: str) -> float:
+    if not abs(yaw) <= MAX_YAW:
+        raise _Invalid(field, f"must be an angle within +-{MAX_YAW:g} rad, got {yaw}")
+    return yaw
 
 
 def _track_values(name, gates, bounds_min, bounds_max, start_position, start_yaw, loop) -> dict[str, Any]:
@@ -118,7 +128,7 @@ def _track_values(name, gates, bounds_min, bounds_max, start_position, start_yaw
             if not a <= x <= b:
                 raise _Invalid(field, f"{axis} = {x} is outside the bounds [{a}, {b}]")
     return dict(name=name, gates=gates, bounds_min=lo, bounds_max=hi, start_position=start,
-                start_yaw=_number(start_yaw, "start.yaw"), loop=bool(loop))
+                start_yaw=_yaw(_number(start_yaw, "start.yaw"), "start.yaw"), loop=bool(loop))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -54,6 +54,26 @@ def load_plugin(spec: str, what: str = "plugin"):
     return obj
 
 
+def check_plugin_call(fn, spec: str, what: str, *args, **kwargs) -> None:
+    """ConfigError when the plugin `fn` cannot be called with these arguments (a function of the
+    wrong kind, e.g. ``--evaluator os:getcwd``), before a run folder exists."""
+    import inspect
+
+    try:
+        inspect.signature(fn).bind(*args, **kwargs)
+    except TypeError as exc:
+        raise ConfigError(f"{spec!r} cannot serve as the {what} plugin ({exc})") from None
+    except ValueError:  # no signature to inspect (some builtins): the call will tell
+        pass
+
+
+def check_plugins(evaluator: str, hover_test: str | None = None) -> None:
+    """Import the evaluator (and hover-test) plugins and check that they take their arguments."""
+    check_plugin_call(load_plugin(evaluator, "evaluator"), evaluator, "evaluator", object())
+    if hover_test is not None:
+        check_plugin_call(load_plugin(hover_test, "hover test"), hover_test, "hover test", object(), mode="free")
+
+
 #: key of the tie-break score in IndividualOutcome.extra
 SECONDARY = "secondary"
 
@@ -223,5 +243,5 @@ def _finite(x) -> bool:
         return False
 
 
-__all__ = ["SECONDARY", "clean_dir", "load_plugin", "run_task", "set_thread_count", "train_and_evaluate",
+__all__ = ["SECONDARY", "check_plugin_call", "check_plugins", "clean_dir", "load_plugin", "run_task", "set_thread_count", "train_and_evaluate",
            "unpack_artefacts"]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexsitl.errors import ConfigError, RunStoreError
+from hexsitl.errors import RunStoreError
 from hexsitl.evolution.seeds import Stream, derive_seed
 from hexsitl.evolution.store import RunStore
 from hexsitl.evolution.task import TaskKind
@@ -53,6 +53,14 @@ def _timings(store: RunStore) -> dict:
     }
 
 
+def _find(individuals, population, store) -> dict:
+    """The individual heading `population`, or RunStoreError for a store that lost it."""
+    found = next((i for i in individuals if population and i["id"] == population[0]), None)
+    if found is None:
+        raise RunStoreError(f"{store.path}: damaged run store, a generation's best body has no record")
+    return found
+
+
 def summarise(run_dir, timings: bool = False) -> dict:
     """The state of a run as JSON-ready data (works while the run is going on).
 
@@ -67,8 +75,8 @@ def summarise(run_dir, timings: bool = False) -> dict:
         by_key = {t.key: t for t in trainings}
         individuals = [_individual(r, by_key.get(f"ind/{r.id:05d}")) for r in store.individuals()]
         last = gens[-1] if gens else None
-        best = None if last is None else next(i for i in individuals if i["id"] == last.population[0])
-        first = None if not gens else next(i for i in individuals if i["id"] == gens[0].population[0])
+        best = None if last is None else _find(individuals, last.population, store)
+        first = None if not gens else _find(individuals, gens[0].population, store)
         baseline = store.meta("baseline")
         base_fit = [t.fitness for t in trainings if t.kind == TaskKind.BASELINE.value]
 
@@ -109,40 +117,56 @@ def summarise(run_dir, timings: bool = False) -> dict:
     return out
 
 
-def export_best(run_dir, out_dir) -> Path:
+def _first_problem(exc: OSError) -> str:
+    """One line from an OSError or from shutil.Error's list of (source, destination, reason)."""
+    if isinstance(exc, shutil.Error) and exc.args and isinstance(exc.args[0], list) and exc.args[0]:
+        src, _, why = exc.args[0][0]
+        return f"{src}: {why}"
+    return f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc)
+
+
+def export_best(run_dir, out_dir, *, force: bool = False) -> Path:
     """Write the best body and its policy as a training folder (for evaluate, export and sitl).
 
     DIR receives a copy of the best individual's training folder (model, normalisation,
-    configs, episodes), airframe.toml (the body) and evolution.json (where it came from).
+    configs, episodes), airframe.toml (the body) and evolution.json (where it came from). It
+    is written beside DIR and renamed into place when complete, so a failure leaves nothing.
 
     Raises:
         RunStoreError: no generation closed yet, or the best body has no trained policy.
-        ConfigError: DIR exists and is not empty.
+        ConfigError: DIR exists and is not empty (unless `force`), or is or holds the run.
     """
+    from hexsitl.atomic import check_folder_target, output_folder
     from hexsitl.models.airframe import Airframe
 
     run_dir, out_dir = Path(run_dir), Path(out_dir)
+    check_folder_target(out_dir, force=force, protect=(run_dir,))
     with RunStore.open(run_dir, readonly=True) as store:
         gens = store.generations()
         if not gens:
             raise RunStoreError(f"{run_dir}: no generation finished yet, so no best body")
         best_id = gens[-1].population[0]
-        record = next(r for r in store.individuals() if r.id == best_id)
-        training = next(t for t in store.trainings(TaskKind.INDIVIDUAL.value) if t.individual == best_id)
+        record = next((r for r in store.individuals() if r.id == best_id), None)
+        training = next((t for t in store.trainings(TaskKind.INDIVIDUAL.value) if t.individual == best_id), None)
         propeller = store.config.propeller
-    if not training.trained or training.out_dir is None:
+    if record is None:
+        raise RunStoreError(f"{run_dir}: damaged run store, the best body (individual {best_id}) has no record")
+    if training is None or not training.trained or training.out_dir is None:
         raise RunStoreError(f"{run_dir}: the best body (individual {best_id}) was never trained")
     source = run_dir / training.out_dir
     if not source.is_dir():
         raise RunStoreError(f"{run_dir}: training folder {source} of individual {best_id} is missing")
-    if out_dir.exists() and any(out_dir.iterdir()):
-        raise ConfigError(f"{out_dir} exists and is not empty")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(source, out_dir, dirs_exist_ok=True)
-    Airframe.from_genome(record.genome, propeller, name=f"ind{best_id:05d}").save(out_dir / "airframe.toml")
+    body = Airframe.from_genome(record.genome, propeller, name=f"ind{best_id:05d}")
     info = {"run": str(run_dir.resolve()), "individual": best_id, "generation": record.generation,
             "fitness": training.fitness, "seed": training.seed, "genome": record.genome.tolist()}
-    (out_dir / "evolution.json").write_text(json.dumps(info, indent=2) + "\n")
+    with output_folder(out_dir, force=force, protect=(run_dir,)) as tmp:
+        try:
+            shutil.copytree(source, tmp, dirs_exist_ok=True)
+        except (shutil.Error, OSError) as exc:
+            raise RunStoreError(f"{run_dir}: cannot copy the training folder {source} of individual "
+                                f"{best_id} ({_first_problem(exc)})") from None
+        body.save(tmp / "airframe.toml")
+        (tmp / "evolution.json").write_text(json.dumps(info, indent=2) + "\n")
     return out_dir
 
 

@@ -31,7 +31,7 @@ import numpy as np
 from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.backends import make_backend
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, ExecutionConfig
-from hexsitl.evolution.evaluator import load_plugin
+from hexsitl.evolution.evaluator import check_plugins, load_plugin
 from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.operators import truncation
 from hexsitl.evolution.evaluator import SECONDARY
@@ -68,8 +68,7 @@ class Progress:
 
 def _preflight(config: EvolutionConfig) -> None:
     """Fail early: plugins importable, and the real trainer present with valid options."""
-    load_plugin(config.evaluator, "evaluator")
-    load_plugin(config.hover_test, "hover test")
+    check_plugins(config.evaluator, config.hover_test)
     init_genome(config)  # the airframe of init around:AIRFRAME loads and fits the run
     if config.evaluator == DEFAULT_EVALUATOR:
         from hexsitl.learning import TrainConfig

@@ -77,6 +77,21 @@ def _load(text):
     return None if text is None else json.loads(text)
 
 
+def _genome(text) -> np.ndarray:
+    """A stored genome: a JSON (n, 6) array of finite numbers (ValueError otherwise)."""
+    g = np.array(json.loads(text), dtype=float)
+    if g.ndim != 2 or g.shape[1] != 6 or not np.isfinite(g).all():
+        raise ValueError(f"a genome is an (n, 6) array of finite numbers, got shape {g.shape}")
+    return g
+
+
+def _training(r: dict) -> TrainingRecord:
+    r = {**r, "genome": _genome(r["genome"]), "dynamics": _load(r["dynamics"]), "extra": _load(r["extra"])}
+    for name in ("trained", "crashed"):
+        r[name] = None if r[name] is None else bool(r[name])
+    return TrainingRecord(**r)
+
+
 class RunStore:
     """Access to one run's SQLite store. Open with `create` (new run) or `open` (existing)."""
 
@@ -231,7 +246,14 @@ class RunStore:
 
     def meta(self, key: str, default=None):
         rows = self._rows("SELECT value FROM meta WHERE key=?", (key,))
-        return json.loads(rows[0]["value"]) if rows else default
+        return self._decode(f"meta {key}", lambda: json.loads(rows[0]["value"])) if rows else default
+
+    def _decode(self, what: str, read):
+        """`read()` of a stored record, or RunStoreError naming the record that does not parse."""
+        try:
+            return read()
+        except (ValueError, TypeError, KeyError, AttributeError) as exc:
+            raise RunStoreError(f"{self.path}: damaged run store, {what} does not parse ({exc})") from None
 
     def set_meta(self, key: str, value) -> None:
         with self._transaction() as c:
@@ -267,11 +289,11 @@ class RunStore:
         sql, args = "SELECT * FROM individuals", ()
         if generation is not None:
             sql, args = sql + " WHERE generation=?", (generation,)
-        return [IndividualRecord(
+        return [self._decode(f"individual {r['id']}", lambda r=r: IndividualRecord(
             id=r["id"], generation=r["generation"], slot=r["slot"], parent=r["parent"],
-            genome=np.array(json.loads(r["genome"]), dtype=float), attempts=r["attempts"],
+            genome=_genome(r["genome"]), attempts=r["attempts"],
             mutation=_load(r["mutation"]), repair=_load(r["repair"]), feasible=bool(r["feasible"]),
-            hover=_load(r["hover"]), novelty=r["novelty"]) for r in self._rows(sql + " ORDER BY id", args)]
+            hover=_load(r["hover"]), novelty=r["novelty"])) for r in self._rows(sql + " ORDER BY id", args)]
 
     # ---- trainings -----------------------------------------------------------------------
     def add_training(self, task, finished=None, out_dir: str | None = None) -> None:
@@ -310,11 +332,7 @@ class RunStore:
             sql, args = sql + " WHERE kind=?", (kind,)
         out = []
         for r in self._rows(sql + " ORDER BY key", args):
-            r["genome"] = np.array(json.loads(r["genome"]), dtype=float)
-            r["dynamics"], r["extra"] = _load(r["dynamics"]), _load(r["extra"])
-            for name in ("trained", "crashed"):
-                r[name] = None if r[name] is None else bool(r[name])
-            out.append(TrainingRecord(**r))
+            out.append(self._decode(f"training {r['key']}", lambda r=r: _training(r)))
         return out
 
     def training_keys(self) -> set[str]:
@@ -340,9 +358,9 @@ class RunStore:
     def generations(self) -> list[GenerationRecord]:
         out = []
         for r in self._rows("SELECT * FROM generations ORDER BY generation"):
-            r["population"] = tuple(json.loads(r["population"]))
-            r["fitness"] = tuple(json.loads(r["fitness"]))
-            out.append(GenerationRecord(**r))
+            out.append(self._decode(f"generation {r['generation']}", lambda r=r: GenerationRecord(
+                **{**r, "population": tuple(json.loads(r["population"])),
+                   "fitness": tuple(json.loads(r["fitness"]))})))
         return out
 
 

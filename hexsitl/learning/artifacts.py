@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexsitl.errors import TrainingError
+from hexsitl.errors import FileFormatError, TrainingError
 
 MODEL = "model.zip"
 NORMALISATION = "normalisation.npz"
@@ -47,9 +47,29 @@ class Normalisation:
 
     @classmethod
     def load(cls, path) -> "Normalisation":
-        with np.load(path) as f:
-            count = float(f["count"]) if "count" in f.files else 0.0
-            return cls(f["mean"], f["var"], float(f["clip"]), float(f["eps"]), count)
+        """Read a normalisation.npz; FileFormatError if it is not one (damaged, foreign, NaN, ...)."""
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                count = float(f["count"]) if "count" in f.files else 0.0
+                norm = cls(np.asarray(f["mean"], dtype=float), np.asarray(f["var"], dtype=float),
+                           float(f["clip"]), float(f["eps"]), count)
+        except (OSError, ValueError, KeyError, TypeError, EOFError) as exc:
+            problem = f"missing entry {exc}" if isinstance(exc, KeyError) else "not a readable .npz file"
+            raise FileFormatError(path, None, f"not an observation normalisation ({problem})") from None
+        norm.check(path)
+        return norm
+
+    def check(self, path=None) -> None:
+        """FileFormatError unless mean and var are equal-length finite vectors, var >= 0, clip > 0."""
+        m, v = self.mean, self.var
+        if m.ndim != 1 or v.shape != m.shape or not m.size:
+            raise FileFormatError(path, None, f"normalisation mean {m.shape} and var {v.shape} must be "
+                                              "vectors of one length")
+        if not (np.isfinite(m).all() and np.isfinite(v).all() and (v >= 0).all()):
+            raise FileFormatError(path, None, "normalisation mean and var must be finite, var >= 0")
+        if not (self.clip > 0 and np.isfinite(self.eps) and self.eps >= 0 and self.count >= 0):
+            raise FileFormatError(path, None, f"normalisation clip {self.clip} must be > 0 and eps "
+                                              f"{self.eps}, count {self.count} finite and >= 0")
 
 
 def write_episodes(path, episodes: list[dict]) -> None:
@@ -77,8 +97,17 @@ def read_episodes(path) -> dict[str, np.ndarray]:
 def check_run_dir(run_dir) -> Path:
     """A training folder with every artefact, or TrainingError naming what is missing."""
     run_dir = Path(run_dir)
+    if run_dir.is_file():
+        raise TrainingError(f"{run_dir} is a file, not a training folder (give the folder `hexsitl train "
+                            "--out` wrote, or a .onnx policy file)")
     if not run_dir.is_dir():
         raise TrainingError(f"{run_dir}: no such training folder")
+    if (run_dir / "run.sqlite").is_file():
+        raise TrainingError(f"{run_dir} is an evolution run, not a training folder; take out its best body "
+                            f"with `hexsitl runs best {run_dir} --out DIR` and use DIR")
+    if (run_dir / "compare.toml").is_file():
+        raise TrainingError(f"{run_dir} is a comparison, not a training folder (its report is in "
+                            f"{run_dir / 'report'})")
     missing = [n for n in (MODEL, CONFIG, AIRFRAME, TRACK) if not (run_dir / n).is_file()]
     if missing:
         raise TrainingError(f"{run_dir}: not a trained policy folder (missing {', '.join(missing)})")

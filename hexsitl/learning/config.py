@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from hexsitl.errors import ConfigError, FileFormatError
 from hexsitl.tomlio import read_toml
 
+
+def _is_int(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -76,12 +85,22 @@ class TrainConfig:
     backend: str = "auto"
 
     def __post_init__(self):
-        object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
-        object.__setattr__(self, "bounds_margin", tuple(float(v) for v in self.bounds_margin))
+        try:
+            object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
+            object.__setattr__(self, "bounds_margin", tuple(float(v) for v in self.bounds_margin))
+            float(self.random_gate)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"net_arch, bounds_margin and random_gate must be numbers ({exc})") from None
+        if len(self.bounds_margin) != 3:
+            raise ConfigError(f"bounds_margin must be 3 margins (x, y, z) in m, got {list(self.bounds_margin)}")
         if self.steps is None and self.minutes is None:
             raise ConfigError("give a step budget (steps) or a wall-clock budget (minutes)")
-        if self.steps is not None and self.steps < 1:
-            raise ConfigError("steps must be positive")
+        if self.steps is not None and (not _is_int(self.steps) or self.steps < 1):
+            raise ConfigError(f"steps must be a positive whole number of env steps, got {self.steps!r}")
+        if self.minutes is not None and not (_is_real(self.minutes) and 0 < self.minutes < math.inf):
+            raise ConfigError(f"minutes must be a positive finite number, got {self.minutes!r}")
+        self._check_sizes()
+        self._check_ppo()
         if self.physics not in ("paper", "realistic"):
             raise ConfigError(f"physics must be 'paper' or 'realistic', got {self.physics!r}")
         if (self.n_envs * self.n_steps) % self.batch_size:
@@ -94,6 +113,40 @@ class TrainConfig:
             raise ConfigError("threads must be at least 1")
         if self.keep_best_every is not None and self.keep_best_every < 1:
             raise ConfigError("keep_best_every must be a positive number of env steps (or absent)")
+
+    def _check_sizes(self) -> None:
+        """Whole-number settings: PPO's sizes, the seed and the threads."""
+        for name, low in (("n_envs", 1), ("n_steps", 1), ("batch_size", 2), ("n_epochs", 1)):
+            value = getattr(self, name)
+            if not _is_int(value) or value < low:
+                raise ConfigError(f"{name} must be a whole number >= {low}, got {value!r}")
+        if self.n_envs * self.n_steps < 2:
+            raise ConfigError("n_envs * n_steps must be at least 2 (one rollout of one env step cannot train PPO)")
+        if not _is_int(self.seed) or not 0 <= self.seed < 2**32:
+            raise ConfigError(f"seed must be a whole number in [0, 2**32 - 1], got {self.seed!r}")
+        if not _is_int(self.threads):
+            raise ConfigError(f"threads must be a whole number, got {self.threads!r}")
+        if not self.net_arch or min(self.net_arch) < 1:
+            raise ConfigError(f"net_arch must list positive layer widths, got {list(self.net_arch)}")
+
+    def _check_ppo(self) -> None:
+        """Real-valued settings: finite, and in the range PPO makes sense of."""
+        checks = {"learning_rate": (0, False), "gamma": (0, False), "gae_lambda": (0, True),
+                  "clip_range": (0, False), "ent_coef": (0, True), "vf_coef": (0, True),
+                  "max_grad_norm": (0, False)}
+        values = {name: getattr(self, name) for name in checks}
+        if self.final_learning_rate is not None:
+            checks["final_learning_rate"], values["final_learning_rate"] = (0, False), self.final_learning_rate
+        for name, (low, closed) in checks.items():
+            v = values[name]
+            if not (_is_real(v) and math.isfinite(v) and (v >= low if closed else v > low)):
+                raise ConfigError(f"{name} must be a finite number {'>=' if closed else '>'} {low}, got {v!r}")
+        if self.gamma > 1 or self.gae_lambda > 1:
+            raise ConfigError(f"gamma and gae_lambda must be at most 1, got {self.gamma!r} and {self.gae_lambda!r}")
+        if not (_is_real(self.log_std_init) and math.isfinite(self.log_std_init)):
+            raise ConfigError(f"log_std_init must be a finite number, got {self.log_std_init!r}")
+        if not all(math.isfinite(m) and m >= 0 for m in self.bounds_margin):
+            raise ConfigError(f"bounds_margin must be 3 finite margins >= 0 m, got {list(self.bounds_margin)}")
 
     def replace(self, **kw) -> "TrainConfig":
         return replace(self, **kw)

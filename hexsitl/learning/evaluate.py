@@ -62,6 +62,21 @@ def rollout(policy, airframe, track, env_config: EnvConfig):
     raise AssertionError("episode did not end")  # pragma: no cover - the core truncates
 
 
+def _check_fit(source, policy, airframe, config: EnvConfig) -> None:
+    """TrainingError unless the policy commands this body's rotors at the flight's control rate."""
+    from hexsitl.errors import TrainingError
+
+    model = getattr(policy, "model", None)
+    n = getattr(policy, "n_act", None) or (model.action_space.shape[0] if model is not None else None)
+    if n is not None and n != airframe.n_rotors:
+        raise TrainingError(f"{source}: the policy commands {n} motors, the body '{airframe.name}' has "
+                            f"{airframe.n_rotors} rotors")
+    rate = getattr(policy, "control_rate_hz", None)
+    if rate is not None and abs(rate * config.physics.dt - 1.0) > 1e-9:
+        raise TrainingError(f"{source}: the policy acts at {rate:g} Hz; the fitness flight steps at "
+                            f"{1.0 / config.physics.dt:g} Hz")
+
+
 def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None,
              airframe=None, physics: str | None = None) -> EvalResult:
     """Fitness of a trained policy: gates passed in a deterministic 12 s rollout from the start.
@@ -94,7 +109,9 @@ def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None
             rets = art.read_episodes(run_dir / art.EPISODES)["return"]
             max_reward = float(rets.max()) if rets.size else None
     airframe, track = resolve_inputs(airframe, track)
-    out, positions, speeds = rollout(pol, airframe, track, evaluation_config(physics))
+    config = evaluation_config(physics)
+    _check_fit(run_dir, pol, airframe, config)
+    out, positions, speeds = rollout(pol, airframe, track, config)
     reason = CrashReason(int(out.ep_crash[0]))
     crashed = reason in (CrashReason.OUT_OF_BOUNDS, CrashReason.NONFINITE)
     gates = 0 if (crashed and crash_means_zero) else int(out.ep_gates[0])

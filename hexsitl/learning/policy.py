@@ -8,6 +8,7 @@ import numpy as np
 
 from hexsitl.errors import TrainingError
 from hexsitl.learning import artifacts as art
+from hexsitl.observation import OBS_SIZE
 
 
 class SB3Policy:
@@ -21,9 +22,20 @@ class SB3Policy:
             self.model = PPO.load(run_dir / art.MODEL, device="cpu")
         except Exception as exc:  # SB3 raises many types for a damaged zip
             raise TrainingError(f"{run_dir / art.MODEL}: cannot load the model ({exc})") from None
-        norm_path = run_dir / art.NORMALISATION
-        self.norm = art.Normalisation.load(norm_path) if norm_path.is_file() else None
+        self.norm = self._normalisation(run_dir)
         self.run_dir = Path(run_dir)
+
+    def _normalisation(self, run_dir: Path):
+        """The folder's normalisation.npz, checked against the model's observation size."""
+        path = run_dir / art.NORMALISATION
+        if not path.is_file():
+            raise TrainingError(f"{run_dir}: not a trained policy folder (missing {art.NORMALISATION})")
+        norm = art.Normalisation.load(path)
+        size = self.model.observation_space.shape
+        if size != (OBS_SIZE,) or norm.mean.shape != size:
+            raise TrainingError(f"{run_dir}: the model observes {size} and the normalisation has "
+                                f"{norm.mean.shape}; hexsitl policies observe ({OBS_SIZE},)")
+        return norm
 
     def actions(self, obs: np.ndarray) -> np.ndarray:
         """Raw observations (N, 16) -> deterministic actions (N, n) in [-1, 1] (clipped)."""

@@ -58,10 +58,10 @@ def replicate_seed(config: CompareConfig, replicate: int) -> int:
 
 
 def _preflight(config: CompareConfig) -> None:
-    from hexsitl.evolution.evaluator import load_plugin
+    from hexsitl.evolution.evaluator import check_plugins
     from hexsitl.tracks import Track
 
-    load_plugin(config.evaluator, "evaluator")
+    check_plugins(config.evaluator)
     if config.evaluator == DEFAULT_EVALUATOR:
         from hexsitl.learning import TrainConfig
 

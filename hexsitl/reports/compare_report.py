@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+from hexsitl.atomic import output_folder
 from hexsitl.evolution.task import to_jsonable
 from hexsitl.reports import figures as F
 from hexsitl.reports.compare_config import CONFIG_NAME
@@ -42,21 +43,30 @@ def _design_rows(config) -> tuple:
 def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float = 0.05) -> ReportFiles:
     """Write the comparison report of the folder `out` (default into OUT/report); works mid-run.
 
+    The report folder is written beside its place and renamed into it when complete.
+
     Files: radar_max.png, radar_median.png, box_fitness.png, box_lap_time.png,
     box_max_reward.png, comparison.csv, comparison.json and index.html.
     """
     out = Path(out)
     comp = load_comparison(out)
-    cfg = comp.config
     folder = Path(report_dir) if report_dir is not None else out / REPORT_DIR
-    folder.mkdir(parents=True, exist_ok=True)
     rows = comparison_table(comp, alpha)
-    written, images = [], []
+    # OUT/report is the comparison's own, replaced whole; another folder must be new or empty
+    with output_folder(folder, force=report_dir is None) as tmp:
+        names = _write(out, comp, rows, tmp, dpi, alpha)
+    return ReportFiles(folder / HTML_NAME, tuple(folder / n for n in names), folder / TABLE_JSON)
+
+
+def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str]:
+    """The report's files, written into `tmp` (renamed into place afterwards); returns the figure names."""
+    cfg = comp.config
+    images, names = [], []
 
     def figure(fig, name, caption):
         png = F.png_bytes(fig, dpi)
-        (folder / name).write_bytes(png)
-        written.append(folder / name)
+        (tmp / name).write_bytes(png)
+        names.append(name)
         images.append(Image(png, caption, name))
 
     for stat in ("max", "median"):
@@ -67,7 +77,7 @@ def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float =
                f"{title} of every training, per task and design (boxes: quartiles; dots: trainings"
                + ("; only trainings that completed a lap)." if metric == "lap_time" else ")."))
 
-    with open(folder / TABLE_CSV, "w", newline="") as fh:
+    with open(tmp / TABLE_CSV, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(_HEADER)
         w.writerows(["" if v is None else v for v in _cells(r)] for r in rows)
@@ -75,7 +85,7 @@ def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float =
             "training_seconds": comp.seconds, "alpha": alpha, "rows": [r.to_dict() for r in rows],
             "samples": {m: {t: {d: v.tolist() for d, v in per.items()} for t, per in tasks.items()}
                         for m, tasks in comp.samples.items()}}
-    (folder / TABLE_JSON).write_text(json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n")
+    (tmp / TABLE_JSON).write_text(json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n")
 
     page = Page("hexsitl cross-task comparison")
     page.intro += [
@@ -94,8 +104,8 @@ def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float =
     page.section(f"Each design against {cfg.baseline}").add(Table(_HEADER, tuple(_cells(r) for r in rows),
                                                                   text_columns=(0, 1, 15)))
     page.section("Configuration").add(Text(f"{out / CONFIG_NAME} (design genomes left out here)"), Pre(_toml(cfg)))
-    html = write_page(page, folder / HTML_NAME)
-    return ReportFiles(html, tuple(written), folder / TABLE_JSON)
+    write_page(page, tmp / HTML_NAME)
+    return names
 
 
 def _toml(cfg) -> str:

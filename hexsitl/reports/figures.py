@@ -45,28 +45,36 @@ def save_png(fig, path, dpi: int = 100) -> Path:
     return path
 
 
-def _band_plot(ax, x, band, c, label: str) -> None:
+def _band_plot(ax, x, band, c, label: str, floor: float | None = None) -> None:
+    """The mean line and its band; `floor` clips the band of a quantity that cannot go below it."""
     ax.plot(x, band.mean, color=c, linewidth=2.0, label=label)
     if np.isfinite(band.low).any():
-        ax.fill_between(x, band.low, band.high, color=c, alpha=0.2, linewidth=0,
-                        label=f"{int(100 * band.level)} % band")
+        low = band.low if floor is None else np.maximum(band.low, floor)
+        ax.fill_between(x, low, band.high, color=c, alpha=0.2, linewidth=0,
+                        label=f"{int(100 * band.level)} % band" + ("" if floor is None else f" (>= {floor:g})"))
 
 
 def _series_axes(ax, series, c: str = "tab:blue") -> None:
     """Thin line per row, the mean over rows, and the band (if defined)."""
     x = series.generations
-    if series.values.shape[0] > 1:
-        for row in series.values:
-            ax.plot(x, row, color=c, linewidth=0.7, alpha=0.35)
-    n = int(series.band.n.max()) if series.band.n.size else 0
-    _band_plot(ax, x, series.band, c, f"mean over {n} {series.across}" if n > 1 else series.rows[0]
-               if series.rows else "")
     ax.set_title(series.title, fontsize=10)
     ax.set_xlabel("generation")
     ax.set_ylabel(series.unit)
     if x.size:
         ax.set_xticks(x if x.size <= 12 else np.linspace(0, x[-1], 6).round())
     ax.grid(True, linewidth=0.3, alpha=0.5)
+    finite = series.values[np.isfinite(series.values)]
+    if not finite.size:  # say so rather than draw an empty panel with a legend
+        ax.text(0.5, 0.5, "no value in any generation\n(undefined for these trainings)", ha="center",
+                va="center", transform=ax.transAxes, fontsize=9, color="0.4")
+        return
+    if series.values.shape[0] > 1:
+        for row in series.values:
+            ax.plot(x, row, color=c, linewidth=0.7, alpha=0.35)
+    n = int(series.band.n.max()) if series.band.n.size else 0
+    floor = 0.0 if finite.min() >= 0 else None  # a non-negative quantity's band stops at 0
+    _band_plot(ax, x, series.band, c, f"mean over {n} {series.across}" if n > 1 else series.rows[0]
+               if series.rows else "", floor)
     ax.legend(fontsize=7, loc="best")
 
 
@@ -122,11 +130,19 @@ def reward_figure(curves, title: str):
     ax.set_xlabel("env steps")
     ax.set_ylabel("episode return")
     ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
-    ax.set_title(f"{title}\n(smoothed: sliding median of {', '.join(map(str, windows)) or '-'} episodes)",
-                 fontsize=10)
+    ax.set_title(f"{title}\n{_smoothing(windows)}", fontsize=10)
     ax.grid(True, linewidth=0.3, alpha=0.5)
     ax.legend(fontsize=8, loc="best")
     return fig
+
+
+def _smoothing(windows) -> str:
+    """What the thin lines are: each training's returns smoothed by a sliding median."""
+    if not windows:
+        return "(dots: episode returns)"
+    span = f"{windows[0]}" if len(windows) == 1 else f"{windows[0]} to {windows[-1]}"
+    return (f"dots: episode returns; thin lines: each training's sliding median over {span} episodes\n"
+            "(the report's window, capped at a tenth of each training's episodes)")
 
 
 # ---- cross-task comparison ---------------------------------------------------------------------
@@ -180,13 +196,17 @@ def box_figure(tasks, samples: dict, title: str, unit: str):
             for patch, (p, _) in zip(box["boxes"], kept):
                 patch.set_facecolor(colour(int(p) - 1))
                 patch.set_alpha(0.35)
+        else:  # no sample at all: no made-up value axis
+            ax.set_yticks([])
         for p, d in zip(positions, data):
             jitter = np.linspace(-0.12, 0.12, d.size) if d.size > 1 else np.zeros(d.size)
             ax.plot(p + jitter, d, "o", color=colour(int(p) - 1), markersize=3.5)
             if not d.size:
                 ax.text(p, 0.5, "none", transform=ax.get_xaxis_transform(), ha="center", fontsize=8)
         ax.set_xticks(positions)
-        ax.set_xticklabels(labels, rotation=30, ha="right", fontsize=8)
+        ax.set_xlim(0.4, len(labels) + 0.6)
+        # anchored at its end, each slanted label ends under its own box
+        ax.set_xticklabels(labels, rotation=30, ha="right", rotation_mode="anchor", fontsize=8)
         ax.set_title(task, fontsize=10)
         ax.set_ylabel(unit)
         ax.grid(True, axis="y", linewidth=0.3, alpha=0.5)

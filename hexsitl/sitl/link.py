@@ -77,7 +77,11 @@ def load_signing_key(path) -> bytes:
         raise FileFormatError(path, None, f"cannot read the signing key: {exc.strerror}") from None
     if len(data) == 32:
         return data
-    text = data.decode("utf-8", errors="strict").strip() if data else ""
+    try:
+        text = data.decode("utf-8", errors="strict").strip() if data else ""
+    except UnicodeDecodeError:
+        raise FileFormatError(path, None, f"{len(data)} bytes that are not text: a signing key file holds "
+                                          "32 raw bytes, 64 hex digits or a UTF-8 passphrase") from None
     if not text:
         raise FileFormatError(path, None, "empty signing key file")
     try:
