@@ -36,7 +36,7 @@ for step in $STEPS; do
         report)
             runs=()
             for r in lab-circle lab-figure8 lab-circle-cold; do [ -f "$OUT/$r/run.sqlite" ] && runs+=("$OUT/$r"); done
-            "$HEXSITL" report "${runs[@]}" --out "$OUT/reports" ;;
+            "$HEXSITL" report "${runs[@]}" --out "$OUT/reports" --force ;;
         *) echo "unknown step $step" >&2; exit 2 ;;
     esac
 done

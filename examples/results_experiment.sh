@@ -22,7 +22,7 @@ for task in circle figure8; do
     fi
 done
 
-"$HEXSITL" report "$OUT/quick-circle" "$OUT/quick-figure8" --out "$OUT/reports/evolution"
+"$HEXSITL" report "$OUT/quick-circle" "$OUT/quick-figure8" --out "$OUT/reports/evolution" --force
 
 if [ -d "$OUT/compare" ]; then
     "$HEXSITL" compare --resume "$OUT/compare" --quiet
