@@ -1,18 +1,18 @@
 #!/usr/bin/env bash
 # The lab-scale experiment behind docs/results.md ("Lab preset"): the lab preset on circle and
 # figure8 (different run seeds), both starting around the standard hexacopter with warm-start
-# inheritance, then a cold circle run with the same seed (inheritance off, 1 generation, no fresh
-# seeds: the search alone) for the cold vs warm fitness per CPU-hour
-# and the reports. Every step resumes where a stopped run left off: rerun the
+# inheritance, and the report of both. Optional step circle-cold: the circle run with the same
+# seed and inheritance off (1 generation, no fresh seeds: the search alone), for a cold vs warm
+# search on equal terms (not run for docs/results.md for lack of time; see there). Every step resumes where a stopped run left off: rerun the
 # script after a crash, a kill or the end of a session and it continues.
 #
 #   bash examples/lab_experiment.sh [OUTDIR] [STEP...]     # default OUTDIR: runs-lab
 #
-# STEP: any of circle figure8 circle-cold report (default: all, in that order).
+# STEP: any of circle figure8 circle-cold report (default: circle figure8 report).
 set -euo pipefail
 OUT=${1:-runs-lab}
 shift || true
-STEPS=${*:-circle figure8 circle-cold report}
+STEPS=${*:-circle figure8 report}
 HEXSITL=${HEXSITL:-hexsitl}
 mkdir -p "$OUT"
 
