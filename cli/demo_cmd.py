@@ -40,16 +40,16 @@ def _lap(lap_time) -> str:
 def demo_config(track: str, steps: int | None = None, generations: int | None = None):
     """The demo's evolution: a small run around the hexacopter with inheritance (docs/evolution.md).
 
-    2 + 2 bodies, 2 generations; new bodies train 6 M steps, offspring 2 M from their parent's
-    policy; one cold fresh-seed retraining of the best body and the baseline. Training starts
-    and keep-best as the lab preset.
+    2 + 2 bodies, 2 generations, starting from one-gene mutants of the hexacopter; new bodies
+    train 6 M steps, offspring 2 M from their parent's policy; one cold fresh-seed retraining of
+    the best body and the baseline. Training starts and keep-best as the lab preset.
     """
     from hexsitl.evolution.config import EvolutionConfig
 
     lab = EvolutionConfig.preset_config("lab")
     config = EvolutionConfig.preset_config(
         "quick", track=track, mu=2, lambda_=2, generations=2, steps=6_000_000, inherit=True,
-        inherit_steps=2_000_000, init="around:hexacopter", fresh_seeds=1,
+        inherit_steps=2_000_000, init="around:hexacopter", init_mutations=1, fresh_seeds=1,
         train_options=lab.train_options_dict)
     return config.replace(**{k: v for k, v in dict(steps=steps, generations=generations).items() if v is not None})
 

@@ -38,6 +38,7 @@ SETTLE_MS = 2000  # simulated ms after reaching Hold (within 0.15 m) at which th
 STOP_GRACE = 10.0  # s between SIGTERM and SIGKILL
 LANDED_ALTITUDE = 0.1  # m above home that counts as on the ground
 AT_REST = 0.2  # m/s: Hold has stopped the body (before Land is commanded)
+REST_WAIT_S = 15.0  # simulated s of Hold to wait for rest before landing anyway
 
 
 def _last_line(log) -> str:
@@ -326,9 +327,13 @@ def _fly(gs: _GroundStation, items, route, home: Home, gates: int, takeoff_alt: 
     gs.events.append("holding")
     # a racing policy hands over at speed: land only once Hold has brought the body to rest,
     # as a pilot would (Land descends where it starts, it does not brake)
-    gs.wait("the vehicle at rest in Hold", "LOCAL_POSITION_NED",
-            lambda p: math.sqrt(p.vx * p.vx + p.vy * p.vy + p.vz * p.vz) < AT_REST)
-    gs.events.append("at rest")
+    rest_until = gs.sim_ms + 1000.0 * REST_WAIT_S
+    rest = gs.wait("the vehicle at rest in Hold", "LOCAL_POSITION_NED",
+                   lambda p: p.time_boot_ms >= rest_until
+                   or math.sqrt(p.vx * p.vx + p.vy * p.vy + p.vz * p.vz) < AT_REST)
+    speed = math.sqrt(rest.vx ** 2 + rest.vy ** 2 + rest.vz ** 2)
+    gs.events.append("at rest" if speed < AT_REST else
+                     f"not at rest after {REST_WAIT_S:g} s of Hold ({speed:.1f} m/s): landing anyway")
     gs.set_mode(FlightMode.LAND)
     gs.wait_mode(FlightMode.LAND, True, "the Land mode")
     gs.events.append("landing")

@@ -287,6 +287,8 @@ class Vehicle:
 
     def _follow(self) -> np.ndarray:
         p = self.params
+        if self.phase == "land":  # descend where the body is: brake, do not fly back over the ground
+            self.goal[:2] = self.setpoint[:2] = self.state[0:2]
         self.setpoint = ramp(self.setpoint, self.goal, self.dt, p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"],
                              p["MPC_LAND_SPEED"])
         return self.ctrl.command(self.state, self.setpoint, self.yaw_sp)
