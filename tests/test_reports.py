@@ -299,6 +299,8 @@ def test_verdicts_test_the_cold_retrainings_by_value(tmp_path):
             assert len(row.initial) == 4
             assert row.vs_initial["p"] == pytest.approx(
                 stats.mannwhitneyu(row.best, row.initial, alternative="greater").pvalue)
+            assert row.initial_vs_baseline["p"] == pytest.approx(
+                stats.mannwhitneyu(row.initial, row.baseline, alternative="greater").pvalue)
     assert [r.vs_baseline_holm for r in rows] == pytest.approx(list(holm(raw)))
     files = write_report(dirs, tmp_path / "report", dpi=40)
     assert "Verdicts (cold retrainings with fresh seeds)" in files.html.read_text()

@@ -103,9 +103,12 @@ def _verdict_section(page, runs, out: Path, dpi: int, written: list, blob: dict)
         table.append((v.run, v.track, len(v.best), f"{np.mean(v.best):.1f}", f"{np.mean(v.baseline):.1f}",
                       _p(b["effect"]), _p(b["p"]), _p(v.vs_baseline_holm),
                       "same body" if v.initial_is_best else ("-" if not v.initial else f"{np.mean(v.initial):.1f}"),
-                      "-" if i is None else _p(i["effect"]), "-" if i is None else _p(i["p"])))
+                      "-" if i is None else _p(i["effect"]), "-" if i is None else _p(i["p"]),
+                      "-" if v.initial_vs_baseline is None else _p(v.initial_vs_baseline["effect"]),
+                      "-" if v.initial_vs_baseline is None else _p(v.initial_vs_baseline_holm)))
     sec.add(Table(("run", "track", "K", "best mean", "baseline mean", "effect vs baseline", "p", "p (Holm)",
-                   "gen-0 best mean", "effect vs gen 0", "p vs gen 0"), tuple(table), text_columns=(0, 1, 8)))
+                   "gen-0 best mean", "effect vs gen 0", "p vs gen 0", "gen-0 best: effect vs baseline",
+                   "p (Holm)"), tuple(table), text_columns=(0, 1, 8)))
     png = _figure(F.box_figure([v.run for v in rows], V.samples(rows), "cold retrainings with fresh seeds",
                                "gates in 12 s"), out / "verdicts.png", dpi, written)
     sec.add(Image(png, "Gates of the fresh-seed retrainings (every training a dot).", "verdicts"))

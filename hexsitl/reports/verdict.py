@@ -30,6 +30,8 @@ class Verdict:
         vs_baseline_holm: its Holm-adjusted p over the runs of the report.
         vs_initial: Mann-Whitney (best > generation 0's best) dict, or None.
         initial_is_best: generation 0's best body is the final best (no progress to test).
+        initial_vs_baseline: Mann-Whitney (generation 0's best > baseline) dict, or None.
+        initial_vs_baseline_holm: its Holm-adjusted p over the runs that have one (NaN: none).
     """
 
     run: str
@@ -41,13 +43,16 @@ class Verdict:
     vs_baseline_holm: float
     vs_initial: dict | None
     initial_is_best: bool
+    initial_vs_baseline: dict | None = None
+    initial_vs_baseline_holm: float = math.nan
 
     def to_dict(self) -> dict:
         f = lambda v: None if v is None or not math.isfinite(v) else float(v)  # noqa: E731
         return {"run": self.run, "track": self.track, "best": list(self.best), "baseline": list(self.baseline),
                 "initial": list(self.initial), "vs_baseline": self.vs_baseline,
                 "vs_baseline_holm": f(self.vs_baseline_holm), "vs_initial": self.vs_initial,
-                "initial_is_best": self.initial_is_best}
+                "initial_is_best": self.initial_is_best, "initial_vs_baseline": self.initial_vs_baseline,
+                "initial_vs_baseline_holm": f(self.initial_vs_baseline_holm)}
 
 
 def verdicts(runs) -> list[Verdict]:
@@ -63,13 +68,17 @@ def verdicts(runs) -> list[Verdict]:
         vs_base = mann_whitney(best.fresh_fitness, best.fresh_baseline_fitness, Alternative.GREATER)
         vs_init = (mann_whitney(best.fresh_fitness, best.fresh_initial_fitness, Alternative.GREATER)
                    if best.fresh_initial_fitness else None)
-        rows.append((run, best, vs_base, vs_init, first == best.individual))
+        init_base = (mann_whitney(best.fresh_initial_fitness, best.fresh_baseline_fitness, Alternative.GREATER)
+                     if best.fresh_initial_fitness else None)
+        rows.append((run, best, vs_base, vs_init, first == best.individual, init_base))
     adjusted = holm([r[2].p for r in rows]) if rows else np.zeros(0)
+    initial_p = holm([math.nan if r[5] is None else r[5].p for r in rows]) if rows else np.zeros(0)
     return [Verdict(run=run.name, track=run.config.track, best=best.fresh_fitness,
                     baseline=best.fresh_baseline_fitness, initial=best.fresh_initial_fitness,
                     vs_baseline=vb.to_dict(), vs_baseline_holm=float(p), vs_initial=None if vi is None else vi.to_dict(),
-                    initial_is_best=same)
-            for (run, best, vb, vi, same), p in zip(rows, adjusted)]
+                    initial_is_best=same, initial_vs_baseline=None if ib is None else ib.to_dict(),
+                    initial_vs_baseline_holm=float(q))
+            for (run, best, vb, vi, same, ib), p, q in zip(rows, adjusted, initial_p)]
 
 
 def samples(rows: list[Verdict], baseline: str = "baseline") -> dict:
