@@ -146,7 +146,7 @@ def _run(out: Path, shown: Path, track, steps, generations, workers, sitl) -> No
                         keep_best_every=FINAL_STEPS // 6, **{k: v for k, v in config.train_options_dict.items()
                                                             if k != "keep_best_every"})
     click.echo(f"training its controller on for {FINAL_STEPS / 1e6:g} M steps from the run's policy "
-               f"({FINAL_THREADS} threads, keeping the best evaluated policy)")
+               f"({FINAL_THREADS} thread{'s' if FINAL_THREADS != 1 else ''}, keeping the best evaluated policy)")
     train(best, Track.load(track), final, out / "best", init_from=selected)
     best_dir = out / "best"
     (best_dir / "evolution.json").write_bytes((selected / "evolution.json").read_bytes())
