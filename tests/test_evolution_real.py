@@ -89,3 +89,19 @@ def test_the_secondary_score_is_the_evaluation_flights_return(tmp_path):
     ev = evaluate(tmp_path / "ind")
     assert out.extra["secondary"] == ev.episode_return and out.fitness == ev.gates
     assert out.extra["warm_start"] is False and "repeats" not in out.extra
+
+
+def test_runs_best_of_a_run_with_repeats_exports_the_kept_repeat(tmp_path):
+    run, best = tmp_path / "run", tmp_path / "best"
+    runner = CliRunner()
+    args = [a if a != "1" or i != TINY_REAL.index("--generations") + 1 else "0" for i, a in enumerate(TINY_REAL)]
+    result = runner.invoke(cli, ["evolve", *args, "--fresh-seeds", "0", "--repeats", "2", "--workers", "2",
+                                 "--quiet", "--out", str(run)], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    s = json.loads(runner.invoke(cli, ["runs", "show", str(run), "--json"]).output)
+    result = runner.invoke(cli, ["runs", "best", str(run), "--out", str(best)], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    ind = next(i for i in s["individuals"] if i["id"] == s["best_individual"])
+    kept = learning.evaluate(best)  # a whole training folder: the kept repeat's policy
+    gates = [learning.evaluate(run / ind["out_dir"] / f"repeat{r}").gates for r in range(2)]
+    assert kept.gates == max(gates) and ind["fitness"] == pytest.approx(np.mean(gates))

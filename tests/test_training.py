@@ -233,3 +233,11 @@ def test_a_warm_start_from_a_body_with_another_rotor_count_is_refused(run_a, tmp
         train("quadcopter", "circle", TINY, tmp_path / "quad", init_from=run_a.out_dir)
     with pytest.raises(TrainingError, match="no such training folder"):
         train("hexacopter", "circle", TINY, tmp_path / "x", init_from=tmp_path / "missing")
+
+
+def test_a_warm_start_with_keep_best_also_scores_the_policy_it_started_from(run_a, tmp_path):
+    res = train("hexacopter", "circle", TINY.replace(seed=4, keep_best_every=1024), tmp_path / "w",
+                init_from=run_a.out_dir)
+    records = json.loads((res.out_dir / art.SUMMARY).read_text())["checkpoints"]
+    assert records[0]["steps"] == 0 and [r["steps"] for r in records[1:]] == [1024, 2048]
+    assert res.kept["gates"] == max(r["gates"] for r in records)

@@ -153,7 +153,8 @@ def export_best(run_dir, out_dir, *, force: bool = False) -> Path:
         raise RunStoreError(f"{run_dir}: damaged run store, the best body (individual {best_id}) has no record")
     if training is None or not training.trained or training.out_dir is None:
         raise RunStoreError(f"{run_dir}: the best body (individual {best_id}) was never trained")
-    source = run_dir / training.out_dir
+    # the kept policy's folder: the training folder, or its best repeat's (ind/NNNNN/repeatK)
+    source = run_dir / (Path(training.model_path).parent if training.model_path else training.out_dir)
     if not source.is_dir():
         raise RunStoreError(f"{run_dir}: training folder {source} of individual {best_id} is missing")
     body = Airframe.from_genome(record.genome, propeller, name=f"ind{best_id:05d}")

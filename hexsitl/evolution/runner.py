@@ -176,8 +176,9 @@ class _Loop:
     def scores(self) -> tuple[dict, dict]:
         """({individual: fitness}, {individual: secondary score or None}) of every recorded body."""
         rows = self.store.trainings(TaskKind.INDIVIDUAL.value)
+        # a trained body without a secondary score (a plugin evaluator's) ranks above untrained ones
         return ({t.individual: t.fitness for t in rows},
-                {t.individual: (t.extra or {}).get(SECONDARY) for t in rows})
+                {t.individual: (t.extra or {}).get(SECONDARY, 0.0) if t.trained else None for t in rows})
 
     def train(self, tasks: list[IndividualTask], untrained: list[IndividualTask] = ()) -> None:
         """Record the fitness-0 verdicts, then run the tasks not yet recorded."""

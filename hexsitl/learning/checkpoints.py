@@ -77,14 +77,17 @@ class BestCheckpoint:
 
     The evaluation is the paper's fitness: the deterministic 12 s rollout from the track's
     start with the track's own bounds. Best = most gates, then the higher episode return.
-    The final policy is always evaluated too.
+    The final policy is always evaluated too, and with `at_start` (warm starts) the starting
+    policy as well, so a warm start never keeps a policy worse than the one it started from.
     `callback()` is the SB3 callback; after training, `restore(model, venv)` puts the best
     weights and normalisation statistics back. Evaluations use no random numbers, so a
     step-budget training stays reproducible.
     """
 
-    def __init__(self, airframe, track, physics: str, every_steps: int):
+    def __init__(self, airframe, track, physics: str, every_steps: int, at_start: bool = False):
         self.airframe, self.track, self.physics, self.every = airframe, track, physics, int(every_steps)
+        #: also evaluate before the first update (a warm start: the inherited policy is a candidate)
+        self.at_start = bool(at_start)
         #: {"steps", "gates", "return"} of every evaluation, in order
         self.records: list[dict] = []
         #: the record of the kept policy
@@ -109,6 +112,8 @@ class BestCheckpoint:
         class KeepBest(BaseCallback):
             def _on_training_start(self):
                 self.next = keeper.every
+                if keeper.at_start:
+                    keeper.evaluate(self.model, self.training_env)
 
             def _on_rollout_start(self):
                 # after the previous rollout's update: the policy that num_timesteps trained

@@ -193,7 +193,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
         if config.keep_best_every is not None:
             from hexsitl.learning.checkpoints import BestCheckpoint
 
-            keeper = BestCheckpoint(airframe, track, config.physics, config.keep_best_every)
+            keeper = BestCheckpoint(airframe, track, config.physics, config.keep_best_every,
+                                    at_start=init_from is not None)
             callbacks = (*callbacks, keeper.callback())
         t0 = time.time()
         model.learn(total_timesteps=budget, callback=[_callback(config, raw, progress), *callbacks])

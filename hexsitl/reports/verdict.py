@@ -68,8 +68,12 @@ def verdicts(runs) -> list[Verdict]:
         vs_base = mann_whitney(best.fresh_fitness, best.fresh_baseline_fitness, Alternative.GREATER)
         vs_init = (mann_whitney(best.fresh_fitness, best.fresh_initial_fitness, Alternative.GREATER)
                    if best.fresh_initial_fitness else None)
-        init_base = (mann_whitney(best.fresh_initial_fitness, best.fresh_baseline_fitness, Alternative.GREATER)
-                     if best.fresh_initial_fitness else None)
+        if first == best.individual:  # generation 0's best is the final best: the same test
+            init_base = vs_base
+        elif best.fresh_initial_fitness:
+            init_base = mann_whitney(best.fresh_initial_fitness, best.fresh_baseline_fitness, Alternative.GREATER)
+        else:
+            init_base = None
         rows.append((run, best, vs_base, vs_init, first == best.individual, init_base))
     adjusted = holm([r[2].p for r in rows]) if rows else np.zeros(0)
     initial_p = holm([math.nan if r[5] is None else r[5].p for r in rows]) if rows else np.zeros(0)

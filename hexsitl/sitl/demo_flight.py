@@ -39,6 +39,7 @@ STOP_GRACE = 10.0  # s between SIGTERM and SIGKILL
 LANDED_ALTITUDE = 0.1  # m above home that counts as on the ground
 AT_REST = 0.2  # m/s: Hold has stopped the body (before Land is commanded)
 REST_WAIT_S = 15.0  # simulated s of Hold to wait for rest before landing anyway
+AT_REST_S = 1.0  # simulated s the speed must stay below AT_REST
 
 
 def _last_line(log) -> str:
@@ -328,12 +329,19 @@ def _fly(gs: _GroundStation, items, route, home: Home, gates: int, takeoff_alt: 
     # a racing policy hands over at speed: land only once Hold has brought the body to rest,
     # as a pilot would (Land descends where it starts, it does not brake)
     rest_until = gs.sim_ms + 1000.0 * REST_WAIT_S
-    rest = gs.wait("the vehicle at rest in Hold", "LOCAL_POSITION_NED",
-                   lambda p: p.time_boot_ms >= rest_until
-                   or math.sqrt(p.vx * p.vx + p.vy * p.vy + p.vz * p.vz) < AT_REST)
-    speed = math.sqrt(rest.vx ** 2 + rest.vy ** 2 + rest.vz ** 2)
-    gs.events.append("at rest" if speed < AT_REST else
-                     f"not at rest after {REST_WAIT_S:g} s of Hold ({speed:.1f} m/s): landing anyway")
+    still = {"since": None}  # time_boot_ms since which the speed has stayed below AT_REST
+
+    def at_rest(p) -> bool:  # still for AT_REST_S: not the turning point of an overshoot
+        if math.sqrt(p.vx * p.vx + p.vy * p.vy + p.vz * p.vz) >= AT_REST:
+            still["since"] = None
+        elif still["since"] is None:
+            still["since"] = p.time_boot_ms
+        return still["since"] is not None and p.time_boot_ms - still["since"] >= 1000.0 * AT_REST_S
+
+    gs.wait("the vehicle at rest in Hold", "LOCAL_POSITION_NED",
+            lambda p: at_rest(p) or p.time_boot_ms >= rest_until)
+    gs.events.append("at rest" if still["since"] is not None else
+                     f"not at rest after {REST_WAIT_S:g} s of Hold: landing anyway")
     gs.set_mode(FlightMode.LAND)
     gs.wait_mode(FlightMode.LAND, True, "the Land mode")
     gs.events.append("landing")

@@ -32,6 +32,8 @@ ENTRY_OFFSET = 1.0
 #: m and m/s: the approach hands over only once the body hovers this still at the entry point
 #: (the fitness flight starts from rest; a policy is not asked to catch a drifting body)
 ENTRY_SETTLED = 0.05
+#: s within ARRIVED of the entry point after which the policy takes over even if not that still
+ENTRY_PATIENCE = 3.0
 
 
 def _same_gates(a, b, tol: float = 0.05) -> bool:
@@ -71,7 +73,7 @@ class Vehicle:
         self.state = np.array(self.sim.initial_state()[0], dtype=float)
         self.armed, self.mode, self.phase, self.terminated = False, FlightMode.HOLD, "idle", None
         self.landed = self.on_ground = True
-        self.ground_time = self.landed_time = self.yaw_sp = 0.0
+        self.ground_time = self.landed_time = self.yaw_sp = self.arrived_time = 0.0
         self.commands = np.zeros(self.n)
         self.setpoint, self.goal = np.zeros(3), np.zeros(3)
         self.battery.reset()
@@ -328,6 +330,7 @@ class Vehicle:
             self.phase = "policy"
         else:
             self.phase = "approach"
+            self.arrived_time = 0.0
             self._start_ramp(entry)
         self.tracker.update(pos)
 
@@ -349,6 +352,11 @@ class Vehicle:
                     and np.linalg.norm(self.state[0:3] - self.goal) < ARRIVED
                     and np.linalg.norm(self.state[3:6]) < 0.3)
 
+    def _impatient(self) -> bool:
+        """Within ARRIVED of the entry point for ENTRY_PATIENCE s (counted in `arrived_time`)."""
+        self.arrived_time += self.dt
+        return self.arrived_time >= ENTRY_PATIENCE
+
     def _settled(self) -> bool:
         return bool(np.linalg.norm(self.state[0:3] - self.goal) < ENTRY_SETTLED
                     and np.linalg.norm(self.state[3:6]) < ENTRY_SETTLED)
@@ -360,7 +368,10 @@ class Vehicle:
                 self._enter_mission_flight()
             else:
                 self.mode, self.phase = FlightMode.HOLD, "hold"
-        elif phase == "approach" and self._arrived() and self._settled():
+        elif phase == "approach" and self._arrived() and (self._settled() or self._impatient()):
+            if not self._settled():
+                self._say(Severity.WARNING, f"not settled at the entry point after {ENTRY_PATIENCE:g} s: "
+                                            "handing over anyway")
             self.phase = "policy"
             self.tracker.update(pos)
         elif phase == "policy":
