@@ -462,3 +462,20 @@ def test_a_plugin_of_the_wrong_kind_is_refused_before_the_run_folder_exists(tmp_
     with pytest.raises(SystemExit) as exit_:
         main(["evolve", *args, "--out", str(tmp_path / "run"), "--quiet"])
     assert exit_.value.code == 2 and not (tmp_path / "run").exists()
+
+
+def test_init_around_a_file_resumes_from_the_runs_own_copy(tmp_path):
+    from hexsitl.evolution.runner import run as drive
+    from hexsitl.evolution.runner import start_run
+
+    body = tmp_path / "mine.toml"
+    Airframe.load("hexacopter").save(body)
+    cfg = CONFIG.replace(init=f"around:{body}", generations=0, fresh_seeds=0)
+    start_run(tmp_path / "run", cfg).close()
+    assert np.array_equal(Airframe.load(tmp_path / "run" / "init.toml").genome, Airframe.load(body).genome)
+    body.unlink()  # the original is gone before generation 0 is drawn: the run's copy is used
+    drive(tmp_path / "run", ExecutionConfig(backend="inline"))
+    again = evolve(CONFIG.replace(init="around:hexacopter", generations=0, fresh_seeds=0), tmp_path / "b",
+                   ExecutionConfig(backend="inline"))
+    with RunStore.open(tmp_path / "run") as a, RunStore.open(again) as b:
+        assert [r.genome.tolist() for r in a.individuals()] == [r.genome.tolist() for r in b.individuals()]

@@ -60,8 +60,15 @@ def hover_check(airframe: Airframe, hover_fn, mode: str) -> tuple[bool, dict]:
     return feasible, data
 
 
-def init_genome(config: EvolutionConfig) -> np.ndarray | None:
+#: the copy of init around:AIRFRAME's airframe kept in the run folder
+INIT_AIRFRAME = "init.toml"
+
+
+def init_genome(config: EvolutionConfig, run_dir=None) -> np.ndarray | None:
     """The genome (n, 6) that init around:AIRFRAME starts from, else None.
+
+    With `run_dir`, the run's own copy (RUN/init.toml, written by start_run) is read when it
+    exists, so a resume does not depend on the original file.
 
     Raises:
         ConfigError: its arm count or propeller differs from the run's.
@@ -69,9 +76,12 @@ def init_genome(config: EvolutionConfig) -> np.ndarray | None:
     name = config.init_airframe
     if name is None:
         return None
+    from pathlib import Path
+
     from hexsitl.errors import ConfigError
 
-    airframe = Airframe.load(name)
+    copy = None if run_dir is None else Path(run_dir) / INIT_AIRFRAME
+    airframe = Airframe.load(copy if copy is not None and copy.is_file() else name)
     if airframe.genome.shape[0] != config.n_arms:
         raise ConfigError(f"init {config.init}: the airframe has {airframe.genome.shape[0]} arms, "
                           f"the run n_arms = {config.n_arms}")
@@ -160,4 +170,4 @@ def individual_id(config: EvolutionConfig, generation: int, slot: int) -> int:
     return config.mu + (generation - 1) * config.lambda_ + slot
 
 
-__all__ = ["Body", "breed", "draw_initial", "hover_check", "individual_id", "init_genome"]
+__all__ = ["Body", "INIT_AIRFRAME", "breed", "draw_initial", "hover_check", "individual_id", "init_genome"]

@@ -35,7 +35,7 @@ from hexsitl.evolution.evaluator import check_plugins, load_plugin
 from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.operators import truncation
 from hexsitl.evolution.evaluator import SECONDARY
-from hexsitl.evolution.population import breed, draw_initial, individual_id, init_genome
+from hexsitl.evolution.population import INIT_AIRFRAME, breed, draw_initial, individual_id, init_genome
 from hexsitl.evolution.records import GenerationRecord
 from hexsitl.evolution.seeds import Stream, derive_seed
 from hexsitl.evolution.store import RunStore, now, store_path
@@ -94,6 +94,8 @@ def start_run(run_dir, config: EvolutionConfig) -> RunStore:
     run_dir.mkdir(parents=True, exist_ok=True)
     track.save(run_dir / "track.toml")
     baseline.save(run_dir / "baseline.toml")
+    if config.init_airframe is not None:  # the start body travels with the run (resumes elsewhere)
+        Airframe.load(config.init_airframe).save(run_dir / INIT_AIRFRAME)
     config.save(run_dir / "config.toml")
     store = RunStore.create(run_dir, config)
     store.set_meta("baseline", {"name": baseline.name, "propeller": baseline.propeller.name,
@@ -209,7 +211,7 @@ class _Loop:
             raise RunStoreError(f"{self.store.path}: generation {generation} holds {len(existing)} "
                                 f"of {count} bodies")
         if parents is None:
-            start = init_genome(cfg)
+            start = init_genome(cfg, self.run_dir)
             made = [draw_initial(cfg, slot, self.hover_fn, start) for slot in range(count)]
             reference = [b.genome for b in made]
         else:
