@@ -21,6 +21,7 @@ import traceback
 import zipfile
 from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -92,44 +93,58 @@ def train_and_evaluate(task: IndividualTask) -> IndividualOutcome:
     Writes model.zip, normalisation.npz, config.toml, airframe.toml, track.toml and
     episodes.csv into task.out_dir (into task.out_dir/repeatK with repeats).
     """
-    from hexsitl.learning import TrainConfig, evaluate, train
+    from hexsitl.learning import TrainConfig
     from hexsitl.models.airframe import Airframe
     from hexsitl.tracks import Track
 
     airframe = Airframe.from_genome(task.genome_array(), task.propeller, name=task.name)
     track = Track.from_dict(_toml.loads(task.track_toml), source=f"{task.key} track")
     base = TrainConfig(**task.train_config_kwargs())
-    runs = []
-    for r in range(task.repeats):
-        out = Path(task.out_dir) if task.repeats == 1 else Path(task.out_dir) / f"repeat{r}"
-        t0 = time.perf_counter()
-        result = train(airframe, track, base.replace(seed=task.repeat_seed(r)), out,
-                       init_from=task.warm_start)
-        t1 = time.perf_counter()
-        ev = evaluate(result.out_dir, track, crash_means_zero=task.crash_means_zero)
-        runs.append((result, ev, float(result.seconds if result.seconds else t1 - t0),
-                     time.perf_counter() - t1))
-    best = max(range(len(runs)), key=lambda i: (runs[i][1].gates, runs[i][1].episode_return))
-    result, ev, _, _ = runs[best]
+    runs = [_train_once(task, airframe, track, base, r) for r in range(task.repeats)]
+    best = max(range(len(runs)), key=lambda i: (runs[i].ev.gates, runs[i].ev.episode_return))
+    kept = runs[best]
+    result, ev = kept.result, kept.ev
     out = Path(result.out_dir)
     extra = {"crash": ev.crash, "episode_return": float(ev.episode_return), "eval_steps": int(ev.steps),
-             SECONDARY: float(np.mean([e.episode_return for _, e, _, _ in runs])),
+             SECONDARY: float(np.mean([r.ev.episode_return for r in runs])),
              "warm_start": task.warm_start is not None, "warm_from": task.warm_from}
     if task.repeats > 1:
-        extra["repeats"] = [{"seed": task.repeat_seed(i), "gates": int(e.gates),
-                             "episode_return": float(e.episode_return), "steps": int(res.steps)}
-                            for i, (res, e, _, _) in enumerate(runs)]
+        extra["repeats"] = [{"seed": task.repeat_seed(i), "gates": int(r.ev.gates),
+                             "episode_return": float(r.ev.episode_return), "steps": int(r.result.steps)}
+                            for i, r in enumerate(runs)]
         extra["kept_repeat"] = best
     return IndividualOutcome(
-        fitness=float(np.mean([e.gates for _, e, _, _ in runs])), gates=int(ev.gates),
+        fitness=float(np.mean([r.ev.gates for r in runs])), gates=int(ev.gates),
         lap_time=None if ev.lap_time is None else float(ev.lap_time),
         max_reward=None if ev.max_reward is None else float(ev.max_reward),
-        crashed=bool(ev.crashed), steps=int(sum(res.steps for res, _, _, _ in runs)),
-        train_seconds=float(sum(r[2] for r in runs)), eval_seconds=float(sum(r[3] for r in runs)),
+        crashed=bool(ev.crashed), steps=int(sum(r.result.steps for r in runs)),
+        train_seconds=float(sum(r.train_seconds for r in runs)),
+        eval_seconds=float(sum(r.eval_seconds for r in runs)),
         episode_rewards=np.asarray(result.episode_rewards, dtype=float),
         episode_steps=np.asarray(result.episode_steps, dtype=np.int64),
         model_path=str(out / "model.zip"), normalisation_path=str(out / "normalisation.npz"),
         extra=extra)
+
+
+class _Repeat(NamedTuple):
+    """One training of a body and its evaluation flight, with their wall times (s)."""
+
+    result: object  # hexsitl.learning.train.TrainResult
+    ev: object  # hexsitl.learning.evaluate.EvalResult
+    train_seconds: float
+    eval_seconds: float
+
+
+def _train_once(task: IndividualTask, airframe, track, base, repeat: int) -> _Repeat:
+    """Repeat `repeat` of the task's training (its own folder when there are several)."""
+    from hexsitl.learning import evaluate, train
+
+    out = Path(task.out_dir) if task.repeats == 1 else Path(task.out_dir) / f"repeat{repeat}"
+    t0 = time.perf_counter()
+    result = train(airframe, track, base.replace(seed=task.repeat_seed(repeat)), out, init_from=task.warm_start)
+    t1 = time.perf_counter()
+    ev = evaluate(result.out_dir, track, crash_means_zero=task.crash_means_zero)
+    return _Repeat(result, ev, float(result.seconds if result.seconds else t1 - t0), time.perf_counter() - t1)
 
 
 def set_thread_count(threads: int) -> None:

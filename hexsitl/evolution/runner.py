@@ -148,27 +148,28 @@ class _Loop:
             repeats=1 if fresh else cfg.repeats,
             warm_from=warm[0] if warm else None, warm_start=warm[1] if warm else None)
 
-    def warm_source(self, rec) -> tuple[str, str] | None:
+    def warm_source(self, rec, recorded: dict) -> tuple[str, str] | None:
         """(parent's training key, its kept policy folder) for an inheriting offspring, else None.
 
-        None also when the parent has no policy (it failed the hover test, fitness 0): the
-        child then trains cold at the cold budget.
+        `recorded`: {individual id: TrainingRecord} of the bodies trained so far. None also when
+        the parent has no policy (it failed the hover test, fitness 0): the child then trains
+        cold at the cold budget.
         """
         if not self.cfg.inherit or rec.parent is None:
             return None
-        key = f"ind/{rec.parent:05d}"
-        parent = self.trainings_by_key().get(key)
+        parent = recorded.get(rec.parent)
         if parent is None or not parent.trained or parent.model_path is None:
             return None
-        return key, str(self.run_dir.resolve() / Path(parent.model_path).parent)
+        return parent.key, str(self.run_dir.resolve() / Path(parent.model_path).parent)
 
-    def trainings_by_key(self) -> dict:
-        return {t.key: t for t in self.store.trainings()}
+    def recorded(self) -> dict:
+        """{individual id: TrainingRecord} of every body trained (or judged untrained) so far."""
+        return {t.individual: t for t in self.store.trainings(TaskKind.INDIVIDUAL.value)}
 
-    def individual_task(self, rec) -> IndividualTask:
+    def individual_task(self, rec, recorded: dict) -> IndividualTask:
         return self.task(TaskKind.INDIVIDUAL, f"ind/{rec.id:05d}", rec.genome, rec.id,
                          derive_seed(self.cfg.seed, Stream.TRAIN, rec.id), self.cfg.propeller,
-                         f"ind{rec.id:05d}", self.warm_source(rec))
+                         f"ind{rec.id:05d}", self.warm_source(rec, recorded))
 
     def baseline_task(self, kind: TaskKind, replicate: int, stream: Stream) -> IndividualTask:
         b = self.baseline
@@ -177,7 +178,7 @@ class _Loop:
 
     def scores(self) -> tuple[dict, dict]:
         """({individual: fitness}, {individual: secondary score or None}) of every recorded body."""
-        rows = self.store.trainings(TaskKind.INDIVIDUAL.value)
+        rows = self.recorded().values()
         # a trained body without a secondary score (a plugin evaluator's) ranks above untrained ones
         return ({t.individual: t.fitness for t in rows},
                 {t.individual: (t.extra or {}).get(SECONDARY, 0.0) if t.trained else None for t in rows})
@@ -232,8 +233,9 @@ class _Loop:
         self.generation = generation
         bodies = self.bodies(generation, parents)
         trains = [b.feasible or self.cfg.train_infeasible for b in bodies]
-        tasks = [self.individual_task(b) for b, t in zip(bodies, trains) if t]
-        skipped = [self.individual_task(b) for b, t in zip(bodies, trains) if not t]
+        recorded = self.recorded()  # one read of the store for the whole generation
+        tasks = [self.individual_task(b, recorded) for b, t in zip(bodies, trains) if t]
+        skipped = [self.individual_task(b, recorded) for b, t in zip(bodies, trains) if not t]
         if generation == 0:
             tasks += [self.baseline_task(TaskKind.BASELINE, r, Stream.BASELINE)
                       for r in range(self.cfg.baseline_replicates)]
