@@ -295,6 +295,10 @@ class Vehicle:
                              p["MPC_LAND_SPEED"])
         return self.ctrl.command(self.state, self.setpoint, self.yaw_sp)
 
+    def _pilot_track(self):
+        """The track the policy was trained on (its ONNX metadata), or None."""
+        return getattr(getattr(self.pilot, "info", None), "track", None)
+
     def _own_geometry(self, mission):
         """The mission, its gates snapped to the policy's own track when they are those gates.
 
@@ -303,7 +307,7 @@ class Vehicle:
         sensitive (docs/sitl.md). Gates within 5 cm of the policy's, in order, with the same
         looping, are replaced by the policy's exact gates; everything else stays as uploaded.
         """
-        own = getattr(getattr(self.pilot, "info", None), "track", None)
+        own = self._pilot_track()
         if mission is None or own is None or own.loop != mission.track.loop or not _same_gates(own, mission.track):
             return mission
         import dataclasses
@@ -314,8 +318,8 @@ class Vehicle:
         """(3,) NED point where the policy takes over: ENTRY_OFFSET before the target gate,
         kept inside the mission area."""
         track, k = self.mission.track, self.tracker.target
-        own = getattr(getattr(self.pilot, "info", None), "track", None)
-        if k == 0 and own is not None and _same_gates(own, track):
+        own = self._pilot_track()
+        if k == 0 and own is not None and track.gates == own.gates:  # snapped by _own_geometry
             point = np.asarray(own.start_position, dtype=float)  # the fitness flight's start
         else:
             point = track.gate_positions[k] - ENTRY_OFFSET * track.gate_normals[k]
