@@ -12,6 +12,7 @@ from hexsitl.models.collision import overlapping_pairs
 from hexsitl.models.genome import normalise_genome, standard_genome
 from hexsitl.models.massmodel import (
     CORE_MASS,
+    INERTIA_MODELS,
     clamp_inertia,
     mass_properties,
     reference_hover_mass,
@@ -58,6 +59,8 @@ class Airframe:
         motor_axes: (n, 3) unit thrust directions.
         spin: (n,) +1 clockwise, -1 counter-clockwise.
         mass: kg. cg: (3,) m. inertia: (3, 3) kg m^2 about the CG (full tensor, no clamp).
+        paper_inertia: (3, 3) kg m^2, the paper's public inertia model (each rod's own products
+            of inertia dropped; no clamp); what paper physics uses.
         allocation: (6, n) force then moment rows about the CG per unit of normalised thrust U.
         collisions: pairs of motors whose boxes overlap (the paper's repair rule).
     """
@@ -71,6 +74,7 @@ class Airframe:
     mass: float = field(init=False)
     cg: np.ndarray = field(init=False, repr=False)
     inertia: np.ndarray = field(init=False, repr=False)
+    paper_inertia: np.ndarray = field(init=False, repr=False)
     allocation: np.ndarray = field(init=False, repr=False)
     collisions: tuple = field(init=False, repr=False)
 
@@ -79,9 +83,10 @@ class Airframe:
         g.setflags(write=False)
         r, d, s = motor_geometry(g)
         mass, cg, inertia = mass_properties(r, self.propeller.motor_mass)
+        paper_inertia = mass_properties(r, self.propeller.motor_mass, inertia_model="paper")[2]
         alloc = allocation_matrix(r, d, s, cg, self.propeller)
         values = dict(genome=g, motor_positions=r, motor_axes=d, spin=s, mass=mass, cg=cg,
-                      inertia=inertia, allocation=alloc)
+                      inertia=inertia, paper_inertia=paper_inertia, allocation=alloc)
         for key, value in values.items():
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
@@ -129,9 +134,14 @@ class Airframe:
         """m g (N)."""
         return self.mass * GRAVITY
 
-    def inertia_for(self, clamp: bool) -> np.ndarray:
-        """Inertia (3, 3); with `clamp`, the public code's 0.01 kg m^2 diagonal floor applied."""
-        return clamp_inertia(self.inertia) if clamp else np.array(self.inertia)
+    def inertia_for(self, clamp: bool, model: str = "full") -> np.ndarray:
+        """Inertia (3, 3) of inertia model `model` ("full" or "paper"); with `clamp`, the public
+        code's 0.01 kg m^2 diagonal floor applied. A physics setting's own choice of both is
+        `models.dynamics.body_inertia(airframe, config)`."""
+        if model not in INERTIA_MODELS:
+            raise ValueError(f"inertia model must be one of {INERTIA_MODELS}, got {model!r}")
+        base = self.paper_inertia if model == "paper" else self.inertia
+        return clamp_inertia(base) if clamp else np.array(base)
 
     def reference_hover_model(self):
         """(mass, allocation about the geometry origin) of the paper's public hover test."""

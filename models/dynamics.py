@@ -57,6 +57,8 @@ class PhysicsConfig:
         substeps: integrator steps per control step.
         inertia_clamp: apply the public code's 0.01 kg m^2 diagonal floor; None means the
             physics default (on for paper, off for realistic).
+        (The inertia model follows the physics and has no switch: paper uses the public code's
+        mass model, realistic the full tensor; see `inertia_model` and docs/physics.md.)
         motor_tau: motor time constant (s), realistic only.
         drag: (k_x, k_y) body rotor-drag coefficients, realistic only.
     """
@@ -84,6 +86,12 @@ class PhysicsConfig:
         if self.inertia_clamp is None:
             return self.physics is Physics.PAPER
         return bool(self.inertia_clamp)
+
+    @property
+    def inertia_model(self) -> str:
+        """The body's inertia model: "paper" (the public code's, each rod's products of inertia
+        dropped) for paper physics, "full" (the whole tensor) for realistic."""
+        return "paper" if self.physics is Physics.PAPER else "full"
 
     @property
     def integrator(self) -> Integrator:
@@ -145,11 +153,17 @@ class ParamLayout:
         return sum(self.sizes().values())
 
 
+def body_inertia(airframe: Airframe, config: PhysicsConfig = PhysicsConfig()) -> np.ndarray:
+    """The inertia (3, 3, kg m^2 about the CG) that `config` simulates `airframe` with: its
+    physics' inertia model, clamped if the clamp applies."""
+    return airframe.inertia_for(config.clamp, config.inertia_model)
+
+
 def param_vector(airframe: Airframe, config: PhysicsConfig = PhysicsConfig()) -> np.ndarray:
     """The parameter vector p (6 n + 24,) of one body under `config`."""
     layout = ParamLayout(airframe.n_rotors)
     sl = layout.slices()
-    inertia = airframe.inertia_for(config.clamp)
+    inertia = body_inertia(airframe, config)
     p = np.empty(layout.size)
     p[sl["alloc"]] = airframe.allocation.flatten(order="F")
     p[sl["mass"]] = airframe.mass

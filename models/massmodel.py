@@ -1,4 +1,16 @@
-"""Mass, centre of gravity and full inertia tensor of a body from its geometry (pure functions)."""
+"""Mass, centre of gravity and inertia tensor of a body from its geometry (pure functions).
+
+Two inertia models share everything but one term (docs/physics.md, "Two inertia models"):
+
+- "full": each arm rod adds its whole centroidal tensor m L^2 / 12 (I - e e^T), products of
+  inertia included. Physically right; realistic physics uses it.
+- "paper": the paper's public simulator. A rod adds only the diagonal of that centroidal tensor
+  (its products of inertia are dropped; the rod's parallel-axis term is kept whole, as are the
+  core's and the motors'). Paper physics uses it. (The public code's clean-ups afterwards --
+  entries below 1e-12 set to zero, symmetrisation, a lift for non-positive eigenvalues -- touch
+  only round-off on these bodies and are not repeated.) The two agree exactly when the dropped rod products cancel over
+  the arms (the standard hexacopter: up to round-off) and differ on asymmetric bodies.
+"""
 
 from __future__ import annotations
 
@@ -12,20 +24,28 @@ CORE_SIZE = (0.105, 0.036, 0.035)
 BEAM_DENSITY = 0.075
 #: diagonal inertia floor of the paper's public code (kg m^2); reference-compatibility only
 PAPER_INERTIA_FLOOR = 0.01
+#: inertia models (see the module docstring)
+INERTIA_MODELS = ("full", "paper")
 
 
 def mass_properties(positions: np.ndarray, motor_mass: float,
                     core_mass: float = CORE_MASS, core_size=CORE_SIZE,
-                    beam_density: float = BEAM_DENSITY):
+                    beam_density: float = BEAM_DENSITY, inertia_model: str = "full"):
     """Mass, CG and inertia about the CG of core box + rod arms + point motors.
 
     Args:
         positions: (n, 3) motor positions in the body frame (FRD, m), relative to the core centre;
             each arm is a thin rod from the core centre to its motor.
         motor_mass: mass of one motor with propeller (kg).
+        inertia_model: "full" (each rod's whole tensor) or "paper" (the public code's: each
+            rod's own tensor reduced to its diagonal). Mass and CG do not depend on it, nor
+            does any diagonal entry (bit for bit).
     Returns:
         (mass kg, cg (3,) m, inertia (3, 3) kg m^2 about the CG in body axes).
     """
+    if inertia_model not in INERTIA_MODELS:
+        raise ValueError(f"inertia_model must be one of {INERTIA_MODELS}, got {inertia_model!r}")
+    paper = inertia_model == "paper"
     r = np.asarray(positions, dtype=float)
     lengths = np.linalg.norm(r, axis=1)
     beam_mass = beam_density * lengths
@@ -40,7 +60,10 @@ def mass_properties(positions: np.ndarray, motor_mass: float,
         inertia += motor_mass * _parallel(ri - cg)
         if li > 0:
             e = ri / li
-            inertia += mb * li**2 / 12.0 * (eye - np.outer(e, e)) + mb * _parallel(ri / 2 - cg)
+            rod = mb * li**2 / 12.0 * (eye - np.outer(e, e))
+            if paper:  # the public code keeps only the rod's own moments, not its products
+                rod = np.diag(np.diag(rod))
+            inertia += rod + mb * _parallel(ri / 2 - cg)
     return float(mass), cg, inertia
 
 

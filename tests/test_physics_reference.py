@@ -1,8 +1,9 @@
 """The CasADi model and the compiled simulator against an independent numpy reading of docs/conventions.md.
 
 Everything below the banner "independent implementation" is written from the equations in
-docs/conventions.md ("Genome", "Mass model", "Allocation", "Paper and realistic physics"), not
-from models/dynamics.py, so a mistake in either shows up as a mismatch.
+docs/conventions.md ("Genome", "Mass model", "Allocation", "Paper and realistic physics") and
+docs/physics.md ("Two inertia models"), not from models/dynamics.py, so a mistake in either
+shows up as a mismatch.
 """
 
 from __future__ import annotations
@@ -36,8 +37,11 @@ def point_inertia(mass, offset):
     return mass * (offset @ offset * np.eye(3) - np.outer(offset, offset))
 
 
-def mass_model(genome):
-    """(m, cg, inertia about the CG): core box at the origin, rod arms, point motors at the tips."""
+def mass_model(genome, paper=False):
+    """(m, cg, inertia about the CG): core box at the origin, rod arms, point motors at the tips.
+
+    paper: the public code's inertia model: a rod's own (centroidal) tensor contributes its
+    diagonal only."""
     r, _, _ = geometry(genome)
     lengths = genome[:, 0]
     beams = BEAM_PER_M * lengths
@@ -47,8 +51,11 @@ def mass_model(genome):
     inertia = np.diag([b * b + c * c, a * a + c * c, a * a + b * b]) * CORE_MASS / 12 + point_inertia(CORE_MASS, -cg)
     for ri, mb, li in zip(r, beams, lengths):
         e = ri / li
+        own = mb * li * li / 12 * (np.eye(3) - np.outer(e, e))
+        if paper:
+            own = np.diag(np.diag(own))
         inertia = inertia + point_inertia(MOTOR_MASS, ri - cg)
-        inertia = inertia + mb * li * li / 12 * (np.eye(3) - np.outer(e, e)) + point_inertia(mb, ri / 2 - cg)
+        inertia = inertia + own + point_inertia(mb, ri / 2 - cg)
     return m, cg, inertia
 
 
@@ -125,6 +132,7 @@ def test_mass_model_matches_reference_numbers():
         assert body.mass == pytest.approx(m, rel=1e-14)
         np.testing.assert_allclose(body.cg, cg, rtol=0, atol=1e-15)
         np.testing.assert_allclose(body.inertia, inertia, rtol=1e-12, atol=1e-16)
+        np.testing.assert_allclose(body.paper_inertia, mass_model(body.genome, paper=True)[2], rtol=1e-12, atol=1e-16)
         bf, bm = allocation(body.genome, cg)
         np.testing.assert_allclose(body.allocation, np.vstack([bf, bm]), rtol=1e-12, atol=1e-14)
 
@@ -150,7 +158,7 @@ def test_paper_step_equals_reference_equations(clamp):
     u = rng.uniform(-0.2, 1.2, (sim.n, 6))  # outside [0, 1] too: the model clips
     got = sim.step(x, u)
     for i, body in enumerate(afs):
-        m, cg, inertia = mass_model(body.genome)
+        m, cg, inertia = mass_model(body.genome, paper=True)  # paper physics: the public inertia model
         if clamp is None:  # paper default: the public code's 0.01 kg m^2 diagonal floor
             inertia[np.diag_indices(3)] = np.maximum(np.diag(inertia), 0.01)
         bf, bm = allocation(body.genome, cg)
