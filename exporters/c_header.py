@@ -12,7 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import actions
 from hexsitl.exporters.onnx_export import MlpWeights, weights_from_run
+from hexsitl.observation import OBS_SIZE
+
+
+def _float(v: float) -> str:
+    """A C float literal of v (exact for the mapping's constants)."""
+    return f"{float(v):.9e}f"
 
 
 def _array(name: str, a: np.ndarray) -> str:
@@ -24,8 +31,8 @@ def header_text(weights: MlpWeights) -> str:
     """C source of the policy header for `weights`."""
     obs_h = (resources.files("hexsitl.exporters") / "c" / "hexsitl_observation.h").read_text()
     out = [obs_h, "\n#ifndef HEXSITL_POLICY_H\n#define HEXSITL_POLICY_H\n",
-           f"#define HEXSITL_N_OBS 16\n#define HEXSITL_N_ACT {weights.n_act}\n"]
-    widths = [16] + [W.shape[0] for W, _ in weights.layers]
+           f"#define HEXSITL_N_OBS {OBS_SIZE}\n#define HEXSITL_N_ACT {weights.n_act}\n"]
+    widths = [OBS_SIZE] + [W.shape[0] for W, _ in weights.layers]
     out.append(f"#define HEXSITL_MAX_WIDTH {max(widths)}\n")
     out.append(_array("hexsitl_obs_mean", weights.mean))
     out.append(_array("hexsitl_obs_inv_std", 1.0 / np.sqrt(weights.var + weights.eps)))
@@ -40,7 +47,7 @@ def header_text(weights: MlpWeights) -> str:
                "        for (int c = 0; c < n_in; ++c) acc += W[r * n_in + c] * in[c];\n"
                "        o[r] = (relu && acc < 0.0f) ? 0.0f : acc;\n"
                "    }\n}\n\n")
-    out.append("/* Raw observation (16) -> motor commands in [0, 1] (HEXSITL_N_ACT). */\n"
+    out.append("/* Raw observation (HEXSITL_N_OBS) -> motor commands in [0, 1] (HEXSITL_N_ACT). */\n"
                "static void hexsitl_policy(const float obs[HEXSITL_N_OBS], float commands[HEXSITL_N_ACT]) {\n"
                "    float a[HEXSITL_MAX_WIDTH], b[HEXSITL_MAX_WIDTH];\n"
                "    for (int i = 0; i < HEXSITL_N_OBS; ++i) {\n"
@@ -52,9 +59,11 @@ def header_text(weights: MlpWeights) -> str:
         last = i == len(weights.layers) - 1
         out.append(f"    hexsitl_dense(hexsitl_W{i}, hexsitl_b{i}, {src}, {W.shape[1]}, {dst}, {W.shape[0]}, {0 if last else 1});\n")
         src, dst = dst, src
-    out.append(f"    for (int i = 0; i < HEXSITL_N_ACT; ++i) {{\n"
-               f"        float u = ({src}[i] + 1.0f) * 0.5f;\n"
-               f"        commands[i] = u < 0.0f ? 0.0f : (u > 1.0f ? 1.0f : u);\n    }}\n}}\n#endif\n")
+    lo, hi = (_float(v) for v in actions.COMMAND_RANGE)
+    out.append(f"    /* the action mapping of hexsitl.actions: {actions.MAPPING} */\n"
+               f"    for (int i = 0; i < HEXSITL_N_ACT; ++i) {{\n"
+               f"        float u = ({src}[i] + {_float(actions.OFFSET)}) * {_float(actions.SCALE)};\n"
+               f"        commands[i] = u < {lo} ? {lo} : (u > {hi} ? {hi} : u);\n    }}\n}}\n#endif\n")
     return "".join(out)
 
 

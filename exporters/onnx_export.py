@@ -1,32 +1,25 @@
 """Export a trained policy as a self-describing ONNX controller: raw observations in, motor commands out.
 
-The graph folds in the observation normalisation and the action mapping:
+The graph folds in the observation normalisation and the action mapping (hexsitl.actions):
   z = clip((obs - mean) / sqrt(var + eps), -clip, clip) (float64); h = relu(W h + b) per hidden layer;
-  a = W_out h + b_out; motor_commands = clip((a + 1) / 2, 0, 1).
+  a = W_out h + b_out; motor_commands = clip((a + OFFSET) * SCALE, 0, 1) = clip((a + 1) / 2, 0, 1).
+Names, shapes and metadata follow hexsitl.policy_contract.
 Built with onnx.helper from the SB3 weights, so exporting needs neither torch.onnx nor onnxscript.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hexsitl import __version__
+from hexsitl import __version__, actions
 from hexsitl.errors import ExportError, require
-from hexsitl.observation import OBS_NAMES, OBS_SIZE
+from hexsitl.observation import OBS_SIZE
+from hexsitl.policy_contract import INPUT_NAME, OUTPUT_NAME, PolicyMetadata
 
 DEFAULT_OPSET = 17
-OBSERVATION_LAYOUT = {
-    "size": OBS_SIZE,
-    "names": list(OBS_NAMES),
-    "frames": "NED world; positions and velocities rotated by -target_gate_yaw about z (z untouched); "
-              "angles ZYX Euler; rates body FRD",
-    "units": ["m"] * 3 + ["m/s"] * 3 + ["rad"] * 3 + ["rad/s"] * 3 + ["m"] * 3 + ["rad"],
-    "definition": "hexsitl.observation.gate_observation (numpy) / examples/c/hexsitl_observation.h (C)",
-}
 
 
 @dataclass(frozen=True)
@@ -49,7 +42,7 @@ class MlpWeights:
         for W, b in self.layers[:-1]:
             h = np.maximum(h @ W.T + b, 0.0)
         W, b = self.layers[-1]
-        return np.clip((h @ W.T + b + 1.0) / 2.0, 0.0, 1.0)
+        return actions.actions_to_commands(h @ W.T + b)
 
 
 def weights_from_run(run_dir) -> MlpWeights:
@@ -77,10 +70,11 @@ def build_graph(weights: MlpWeights, opset: int = DEFAULT_OPSET):
              numpy_helper.from_array(f64(np.sqrt(weights.var + weights.eps)), "obs_std"),
              numpy_helper.from_array(f64(-min(weights.clip, 3e38)), "clip_lo"),
              numpy_helper.from_array(f64(min(weights.clip, 3e38)), "clip_hi"),
-             numpy_helper.from_array(f32(0.5), "half"),
-             numpy_helper.from_array(f32(0.0), "zero"),
-             numpy_helper.from_array(f32(1.0), "one")]
-    nodes = [helper.make_node("Cast", ["obs"], ["obs64"], to=TensorProto.DOUBLE),
+             numpy_helper.from_array(f32(actions.OFFSET), "action_offset"),
+             numpy_helper.from_array(f32(actions.SCALE), "action_scale"),
+             numpy_helper.from_array(f32(actions.COMMAND_RANGE[0]), "command_lo"),
+             numpy_helper.from_array(f32(actions.COMMAND_RANGE[1]), "command_hi")]
+    nodes = [helper.make_node("Cast", [INPUT_NAME], ["obs64"], to=TensorProto.DOUBLE),
              helper.make_node("Sub", ["obs64", "obs_mean"], ["centred"]),
              helper.make_node("Div", ["centred", "obs_std"], ["scaled"]),
              helper.make_node("Clip", ["scaled", "clip_lo", "clip_hi"], ["clipped"]),
@@ -92,13 +86,14 @@ def build_graph(weights: MlpWeights, opset: int = DEFAULT_OPSET):
         nodes.append(helper.make_node("Gemm", [f"h{i}", f"W{i}", f"b{i}"], [out], transB=1))
         if not last:
             nodes.append(helper.make_node("Relu", [out], [f"h{i + 1}"]))
-    nodes += [helper.make_node("Add", ["action_mean", "one"], ["shifted"]),
-              helper.make_node("Mul", ["shifted", "half"], ["unclipped"]),
-              helper.make_node("Clip", ["unclipped", "zero", "one"], ["motor_commands"])]
+    # the action mapping of hexsitl.actions: clip((a + OFFSET) * SCALE, lo, hi), in float32
+    nodes += [helper.make_node("Add", ["action_mean", "action_offset"], ["shifted"]),
+              helper.make_node("Mul", ["shifted", "action_scale"], ["unclipped"]),
+              helper.make_node("Clip", ["unclipped", "command_lo", "command_hi"], [OUTPUT_NAME])]
     graph = helper.make_graph(
         nodes, "hexsitl_policy",
-        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", OBS_SIZE])],
-        [helper.make_tensor_value_info("motor_commands", TensorProto.FLOAT, ["batch", weights.n_act])],
+        [helper.make_tensor_value_info(INPUT_NAME, TensorProto.FLOAT, ["batch", OBS_SIZE])],
+        [helper.make_tensor_value_info(OUTPUT_NAME, TensorProto.FLOAT, ["batch", weights.n_act])],
         inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)],
                               producer_name="hexsitl", producer_version=__version__)
@@ -107,10 +102,11 @@ def build_graph(weights: MlpWeights, opset: int = DEFAULT_OPSET):
     return model
 
 
-def metadata_for(run_dir) -> dict:
-    """The hexsitl.* metadata of a training folder (JSON strings)."""
+def policy_metadata(run_dir) -> PolicyMetadata:
+    """The contract metadata of a training folder: its body, track, training and full physics."""
     from hexsitl.learning import artifacts as art
     from hexsitl.learning.config import TrainConfig
+    from hexsitl.learning.train import env_config_for
     from hexsitl.models.airframe import Airframe
     from hexsitl.tracks import Track
 
@@ -119,20 +115,15 @@ def metadata_for(run_dir) -> dict:
     airframe = Airframe.load(run_dir / art.AIRFRAME, allow_collisions=True)
     track = Track.load(str(run_dir / art.TRACK))
     summary = art.read_summary(run_dir)
-    action = {"name": "motor_commands", "size": airframe.n_rotors, "range": [0.0, 1.0],
-              "meaning": "normalised thrust U_i = (omega_i/omega_max)^2 per rotor, in arm order",
-              "mapping": "clip((a + 1) / 2, 0, 1) of the deterministic policy action a"}
-    return {
-        "hexsitl.version": __version__,
-        "hexsitl.airframe": json.dumps(airframe.to_dict()),
-        "hexsitl.observation": json.dumps(OBSERVATION_LAYOUT),
-        "hexsitl.action": json.dumps(action),
-        "hexsitl.control_rate_hz": str(round(1.0 / 0.01)),
-        "hexsitl.physics": config.physics,
-        "hexsitl.track": json.dumps(track.to_dict()),
-        "hexsitl.training": json.dumps({"steps": summary.get("steps", config.steps), "seed": config.seed,
-                                        "config": config.to_dict()}),
-    }
+    return PolicyMetadata(n_rotors=airframe.n_rotors, physics=env_config_for(config).physics,
+                          airframe=airframe, track=track, version=__version__,
+                          training={"steps": summary.get("steps", config.steps), "seed": config.seed,
+                                    "config": config.to_dict()})
+
+
+def metadata_for(run_dir) -> dict:
+    """The hexsitl.* metadata of a training folder (key -> string, hexsitl.policy_contract)."""
+    return policy_metadata(run_dir).to_props()
 
 
 def export_onnx(run_dir, out_path, opset: int = DEFAULT_OPSET) -> Path:
@@ -145,8 +136,12 @@ def export_onnx(run_dir, out_path, opset: int = DEFAULT_OPSET) -> Path:
     newest = require("onnx", "export").defs.onnx_opset_version()
     if opset > newest:
         raise ExportError(f"opset {opset} is unknown to the installed onnx package (newest {newest})")
-    model = build_graph(weights_from_run(run_dir), opset)
-    for key, value in metadata_for(run_dir).items():
+    weights = weights_from_run(run_dir)
+    meta = policy_metadata(run_dir)
+    if weights.n_act != meta.n_rotors:
+        raise ExportError(f"{run_dir}: the policy commands {weights.n_act} motors, its body has {meta.n_rotors} rotors")
+    model = build_graph(weights, opset)
+    for key, value in meta.to_props().items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
     out_path = Path(out_path)

@@ -1,23 +1,22 @@
-"""Run an exported ONNX controller with onnxruntime, reading its hexsitl.* metadata."""
+"""Run an exported ONNX controller with onnxruntime, reading its metadata through the policy contract."""
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from hexsitl.errors import FileFormatError, require
-from hexsitl.observation import OBS_SIZE
-
-RATE_KEY = "hexsitl.control_rate_hz"
+from hexsitl.policy_contract import INPUT_NAME, KEY_AIRFRAME, KEY_TRACK, OUTPUT_NAME, PolicyMetadata, check_signature
 
 
 class OnnxPolicy:
     """A commands callable over an ONNX file: obs (N, 16) raw -> motor commands (N, n) in [0, 1].
 
-    Attributes: metadata (dict of hexsitl.* strings), airframe, track, physics, n_act.
+    Opening the file checks its signature and metadata (hexsitl.policy_contract): the input
+    layout, the rotor count of the output against the airframe and action entries, the physics
+    and the control rate. Attributes: metadata (dict of hexsitl.* strings), contract
+    (PolicyMetadata), airframe, track, physics (name), physics_config, control_rate_hz, n_act.
     """
 
     def __init__(self, path):
@@ -32,61 +31,38 @@ class OnnxPolicy:
             self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types
             raise FileFormatError(self.path, None, f"not a loadable ONNX model ({str(exc).splitlines()[0][:200]})") from None
-        inputs = {i.name: i for i in self.session.get_inputs()}
-        outputs = {o.name: o for o in self.session.get_outputs()}
-        if "obs" not in inputs or "motor_commands" not in outputs:
-            raise FileFormatError(self.path, None, "not a hexsitl controller: needs input 'obs' and output 'motor_commands'")
-        obs = inputs["obs"].shape
-        if len(obs) != 2 or obs[1] != OBS_SIZE:
-            raise FileFormatError(self.path, "inputs", f"expected input 'obs' of shape [batch, {OBS_SIZE}], "
-                                                       f"got {obs}")
+        self.n_act = check_signature(self.path, [(i.name, i.shape) for i in self.session.get_inputs()],
+                                     [(o.name, o.shape) for o in self.session.get_outputs()])
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
-        shape = outputs["motor_commands"].shape
-        self.n_act = shape[1] if len(shape) == 2 and isinstance(shape[1], int) else None
+        self.contract = PolicyMetadata.from_props(self.metadata, self.n_act, self.path)
 
     @property
     def control_rate_hz(self) -> float:
-        """How often the policy acts (metadata hexsitl.control_rate_hz, default 100 Hz)."""
-        text = self.metadata.get(RATE_KEY, "100")
-        try:
-            rate = float(text)
-        except ValueError:
-            rate = math.nan
-        if not (math.isfinite(rate) and 1.0 <= rate <= 2000.0):
-            raise FileFormatError(self.path, f"metadata {RATE_KEY}", f"expected a rate in [1, 2000] Hz, got {text!r}")
-        return rate
-
-    def _meta_json(self, key):
-        if key not in self.metadata:
-            raise FileFormatError(self.path, key, "metadata entry missing (not exported by hexsitl?)")
-        try:
-            return json.loads(self.metadata[key])
-        except json.JSONDecodeError:
-            raise FileFormatError(self.path, key, "metadata entry is not valid JSON") from None
+        """How often the policy acts (Hz; 1 / the physics' dt)."""
+        return self.contract.control_rate_hz
 
     @property
     def airframe(self):
-        from hexsitl.models.airframe import Airframe
-
-        d = self._meta_json("hexsitl.airframe")
-        if not isinstance(d, dict) or "genome" not in d:
-            raise FileFormatError(self.path, "hexsitl.airframe", "expected a JSON object with a 'genome'")
-        try:
-            genome = np.array(d["genome"], dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise FileFormatError(self.path, "hexsitl.airframe", f"bad genome ({exc})") from None
-        return Airframe.from_genome(genome, d.get("propeller", "5in"), name=str(d.get("name", "custom")))
+        if self.contract.airframe is None:
+            raise FileFormatError(self.path, KEY_AIRFRAME, "metadata entry missing (not exported by hexsitl?)")
+        return self.contract.airframe
 
     @property
     def track(self):
-        from hexsitl.tracks import Track
-
-        return Track.from_dict(self._meta_json("hexsitl.track"), source=f"{self.path}:hexsitl.track")
+        if self.contract.track is None:
+            raise FileFormatError(self.path, KEY_TRACK, "metadata entry missing (not exported by hexsitl?)")
+        return self.contract.track
 
     @property
     def physics(self) -> str:
-        return self.metadata.get("hexsitl.physics", "realistic")
+        """The physics name ("paper" | "realistic"); physics_config has all its settings."""
+        return self.contract.physics.physics.value
+
+    @property
+    def physics_config(self):
+        """The full PhysicsConfig the policy was trained with (dt = 1 / control_rate_hz)."""
+        return self.contract.physics
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(np.atleast_2d(obs), dtype=np.float32)
-        return self.session.run(["motor_commands"], {"obs": x})[0].astype(np.float64)
+        return self.session.run([OUTPUT_NAME], {INPUT_NAME: x})[0].astype(np.float64)

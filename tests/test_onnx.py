@@ -20,6 +20,10 @@ from hexsitl.learning import evaluate  # noqa: E402
 from hexsitl.learning.policy import SB3Policy  # noqa: E402
 from hexsitl.observation import observe  # noqa: E402
 
+from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
+from hexsitl.observation import OBS_LAYOUT, OBS_NAMES  # noqa: E402
+
+# the contract's keys, spelled out here so that a change of one in hexsitl.policy_contract fails
 KEYS = ("hexsitl.version", "hexsitl.airframe", "hexsitl.observation", "hexsitl.action",
         "hexsitl.control_rate_hz", "hexsitl.physics", "hexsitl.track", "hexsitl.training")
 
@@ -37,15 +41,35 @@ def test_graph_is_valid_with_dynamic_batch_and_metadata(exported, tiny_run):
     assert [d.dim_param or d.dim_value for d in inp.type.tensor_type.shape.dim] == ["batch", 16]
     assert [d.dim_param or d.dim_value for d in out.type.tensor_type.shape.dim] == ["batch", 6]
     meta = {p.key: p.value for p in model.metadata_props}
-    assert set(KEYS) <= set(meta)
+    assert set(meta) == set(KEYS)
     airframe = json.loads(meta["hexsitl.airframe"])
     assert np.array(airframe["genome"]).shape == (6, 6)
-    assert meta["hexsitl.physics"] == "paper"
+    # the full physics the policy trained with (the paper preset's defaults), and its rate
+    assert json.loads(meta["hexsitl.physics"]) == {"physics": "paper", "dt": 0.01, "substeps": 1,
+                                                   "inertia_clamp": None, "motor_tau": 0.04,
+                                                   "drag": [4.85e-05, 7.28e-05]}
+    assert json.loads(meta["hexsitl.physics"]) == PhysicsConfig("paper").to_dict()
     assert meta["hexsitl.control_rate_hz"] == "100"
     assert json.loads(meta["hexsitl.training"])["seed"] == 3
     assert json.loads(meta["hexsitl.track"])["name"] == "circle"
     layout = json.loads(meta["hexsitl.observation"])
-    assert layout["size"] == 16 and len(layout["units"]) == 16
+    assert layout["layout"] == OBS_LAYOUT == "hexsitl-gate-race-16/1"
+    assert layout["size"] == 16 and layout["names"] == list(OBS_NAMES) and len(layout["units"]) == 16
+    action = json.loads(meta["hexsitl.action"])
+    assert action["size"] == 6 and action["range"] == [0.0, 1.0]
+    assert action["mapping"] == "clip((a + 1) / 2, 0, 1) of the deterministic policy action a"
+
+
+def test_readers_see_what_the_exporter_wrote(exported, tiny_run):
+    from hexsitl.exporters.onnx_export import policy_metadata
+    from hexsitl.sitl.pilot import read_policy_info
+
+    written = policy_metadata(tiny_run)
+    pol, info = OnnxPolicy(exported), read_policy_info(exported)
+    assert pol.contract == written
+    assert pol.physics == "paper" and pol.physics_config == PhysicsConfig("paper") and pol.control_rate_hz == 100.0
+    assert (info.config, info.control_rate_hz, info.n_outputs) == (PhysicsConfig("paper"), 100.0, 6)
+    assert info.airframe.same_body(written.airframe) and info.track.name == "circle"
 
 
 def test_parity_with_sb3_over_10000_random_observations(exported, tiny_run):

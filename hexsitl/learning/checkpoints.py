@@ -10,6 +10,8 @@ import time
 
 import numpy as np
 
+from hexsitl.actions import ACTION_RANGE, actions_to_commands
+
 
 class LivePolicy:
     """The deterministic commands of an SB3 model mid-training, with the live normalisation."""
@@ -23,7 +25,7 @@ class LivePolicy:
         x = self.venv.normalize_obs(obs) if hasattr(self.venv, "normalize_obs") else obs
         with torch.no_grad():
             a = self.model.policy._predict(torch.as_tensor(np.asarray(x, np.float32)), deterministic=True).numpy()
-        return np.clip((np.clip(a, -1, 1) + 1.0) / 2.0, 0.0, 1.0)
+        return actions_to_commands(np.clip(a, *ACTION_RANGE))
 
 
 def live_fitness(model, venv, airframe, track, physics: str) -> tuple[int, float]:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl.actions import ACTION_RANGE, actions_to_commands
 from hexsitl.errors import TrainingError
 from hexsitl.learning import artifacts as art
 from hexsitl.observation import OBS_SIZE
@@ -45,10 +46,11 @@ class SB3Policy:
         with torch.no_grad():
             t = torch.as_tensor(np.asarray(x, dtype=np.float32))
             a = self.model.policy._predict(t, deterministic=True).numpy()
-        return np.clip(a, -1.0, 1.0)
+        return np.clip(a, *ACTION_RANGE)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return np.clip((self.actions(obs) + 1.0) / 2.0, 0.0, 1.0)
+        """Raw observations (N, 16) -> motor commands (N, n) in [0, 1] (hexsitl.actions)."""
+        return actions_to_commands(self.actions(obs))
 
 
 def load_policy(path):
