@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexsitl.actions import actions_to_commands
 from hexsitl.env.config import CrashReason, EnvConfig
 from hexsitl.env.starts import start_states
 from hexsitl.errors import ConfigError
@@ -133,7 +134,7 @@ class NumpyRaceCore:
     def step(self, actions: np.ndarray) -> StepOut:
         """Advance all envs one control step with actions (N, n) in [-1, 1]."""
         cfg = self.config
-        commands = np.clip((np.asarray(actions, dtype=float) + 1.0) / 2.0, 0.0, 1.0)
+        commands = actions_to_commands(np.asarray(actions, dtype=float))
         prev_pos = self.states[:, 0:3].copy()
         self.states = self.sim.step(self.states, commands)
         self.t += 1
