@@ -62,15 +62,15 @@ def test_battery_constant_current():
 
 
 # ---- params ------------------------------------------------------------------------------------
-def test_params_set_refuse_alias_persist(tmp_path):
+def test_params_set_refuse_persist(tmp_path):
     path = tmp_path / "p.toml"
     s = ParamStore(path)
-    assert s["TKO_ALT"] == 2.5 and s["MIS_TAKEOFF_ALT"] == 2.5
-    assert s.set("MIS_TAKEOFF_ALT", 4.0) is None and s["TKO_ALT"] == 4.0
-    assert "outside" in s.set("TKO_ALT", 1000.0) and s["TKO_ALT"] == 4.0
-    assert "finite" in s.set("TKO_ALT", math.nan)
-    assert ParamStore(path)["TKO_ALT"] == 4.0  # persisted
-    assert ParamStore(path, overrides={"SIM_SPEED": 0.0})["SIM_SPEED"] == 0.0
+    assert s["MIS_TAKEOFF_ALT"] == 2.5
+    assert s.set("MIS_TAKEOFF_ALT", 4.0) is None and s["MIS_TAKEOFF_ALT"] == 4.0
+    assert "outside" in s.set("MIS_TAKEOFF_ALT", 1000.0) and s["MIS_TAKEOFF_ALT"] == 4.0
+    assert "finite" in s.set("MIS_TAKEOFF_ALT", math.nan)
+    assert ParamStore(path)["MIS_TAKEOFF_ALT"] == 4.0  # persisted
+    assert ParamStore(path, overrides={"HX_SIM_SPEED": 0.0})["HX_SIM_SPEED"] == 0.0
     path.write_text("NO_SUCH_PARAM = 1.0\n")
     with pytest.raises(FileFormatError, match="NO_SUCH_PARAM"):
         ParamStore(path)

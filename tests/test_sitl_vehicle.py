@@ -136,7 +136,7 @@ def test_divergence_terminates_and_reboot_recovers(bad):
     if bad == "nan":
         state[10] = math.nan
     else:
-        state[0] = v.params["SIM_WORLD_RAD"] + 1.0
+        state[0] = v.params["HX_WORLD_RAD"] + 1.0
     v.set_state(state)
     v.step()
     assert v.terminated and not v.armed and v.state[2] == 0.0

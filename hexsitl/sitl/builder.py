@@ -61,7 +61,7 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
         track: track name or file for the mission before any upload.
         gcs, api: link endpoints (udpout:HOST:PORT / udpin:HOST:PORT) or None.
         home: Home (default 52.334 N, 4.865 E, 0 m). speed: real-time factor, 0 = max, None = the
-            persisted SIM_SPEED. signing_key: key file. log: flight log file (JSON lines); the
+            persisted HX_SIM_SPEED. signing_key: key file. log: flight log file (JSON lines); the
             parameters persist next to it.
     """
     from hexsitl.models.control import PositionController
@@ -82,16 +82,20 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
     if not endpoints:
         raise SitlError("at least one link (--gcs or --api) is needed")
     key = load_signing_key(signing_key) if signing_key is not None else None
-    params = ParamStore(params_path_for(log), overrides=None if speed is None else {"SIM_SPEED": float(speed)})
+    params = ParamStore(params_path_for(log), overrides=None if speed is None else {"HX_SIM_SPEED": float(speed)})
     physics = pilot.info.config
     controller = PositionController(airframe, physics)
+    if mission is not None:
+        import dataclasses
+
+        mission = dataclasses.replace(mission, repeat=params["HX_MIS_LOOP"] == 1)
     vehicle = Vehicle(Simulator(airframe, physics), controller, params, pilot=pilot, mission=mission)
     uid = int.from_bytes(hashlib.sha256(airframe.genome.tobytes()).digest()[:8], "little")
     from hexsitl import __version__
 
     version = tuple(int(x) for x in (__version__.split(".") + ["0", "0"])[:3] if x.isdigit())
     telemetry = Telemetry(vehicle, home, uid=uid, version=(version + (0, 0, 0))[:3])
-    settings = lambda: (params["MIS_LOOP"] >= 0.5, params["SIM_WORLD_RAD"])  # noqa: E731
+    settings = lambda: (params["HX_MIS_LOOP"] == 1, params["HX_WORLD_RAD"])  # noqa: E731
     missions = MissionProtocol(home, lambda: vehicle.mission, settings)
     links = []
     try:

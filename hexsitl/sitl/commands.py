@@ -112,7 +112,7 @@ def set_mission_current(ctx, a):
 
 def reposition(ctx, a):
     ned = _position(ctx, a)
-    if ned is None or math.hypot(ned[0], ned[1]) > ctx.vehicle.params["SIM_WORLD_RAD"]:
+    if ned is None or math.hypot(ned[0], ned[1]) > ctx.vehicle.params["HX_WORLD_RAD"]:
         return CommandResult.DENIED, []
     return ctx.vehicle.hold(goal=ned), []
 

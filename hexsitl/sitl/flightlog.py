@@ -1,7 +1,8 @@
 """The SITL flight log: JSON lines of events and of the vehicle state at 10 Hz of simulated time.
 
 Lines: {"t": s, "event": text} and {"t": s, "mode": ..., "armed": ..., "pos": [x, y, z] NED m,
-"vel": [...] m/s, "euler": [...] rad, "u": [...] motor commands, "target": seq}. Written through a
+"vel": [...] m/s, "euler": [...] rad, "u": [...] motor commands, "target": seq, "pilot": "policy" | "model-based" | null (who flies
+the mission leg; null outside Mission)}. Written through a
 buffered file, flushed at most once per second of wall time and at close.
 """
 
@@ -41,7 +42,8 @@ class FlightLog:
         self._write({"t": round(v.time, 4), "mode": v.mode.label, "armed": v.armed,
                      "pos": [round(float(x), 4) for x in pos], "vel": [round(float(x), 4) for x in vel],
                      "euler": [round(float(x), 4) for x in euler],
-                     "u": [round(float(x), 4) for x in v.commands], "target": v.target_seq})
+                     "u": [round(float(x), 4) for x in v.commands], "target": v.target_seq,
+                     "pilot": None if v.flying is None else v.flying.value})
 
     def close(self) -> None:
         self.file.close()

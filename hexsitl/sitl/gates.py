@@ -1,8 +1,11 @@
 """Gate passing along a track (docs/conventions.md, "Gate passing"): which gate is next, and when it is passed.
 
-A gate is passed when the signed distance along its normal n = (cos yaw, sin yaw, 0) goes from
-< 0 to > 0 between two consecutive positions while every axis of |p - p_gate| < size / 2 (at the
-new position). Passing advances the target; a looping track wraps to gate 0.
+The rule is the racing env's (hexsitl/env/core.py): a gate is passed when the signed distance
+along its normal n = (cos yaw, sin yaw, 0) goes from < 0 to > 0 between two consecutive
+positions while every axis of |p - p_gate| < size / 2 at the new position. Passing advances the
+target; a looping track wraps to gate 0, and every n_gates passes make a lap. A tracker made
+with `once=True` stops after the last gate even on a looping track (a mission flown once).
+tests/test_sitl_gate_parity.py checks the tracker against the env core on the same flights.
 """
 
 from __future__ import annotations
@@ -15,13 +18,17 @@ from hexsitl.tracks import Track
 class GateTracker:
     """The target gate of one vehicle on `track`; `update` reports passes.
 
+    Args:
+        track: the gates. target: the first gate to pass.
+        once: stop after the last gate (default: when the track does not loop, as the env).
     Attributes:
-        target: index of the gate to pass next; equal to n_gates when a non-looping track is done.
+        target: index of the gate to pass next; equal to n_gates when the gates are done.
         passed: number of gates passed since the last `reset`.
     """
 
-    def __init__(self, track: Track, target: int = 0):
+    def __init__(self, track: Track, target: int = 0, once: bool | None = None):
         self.track = track
+        self.once = (not track.loop) if once is None else bool(once)
         self.reset(target)
 
     def reset(self, target: int = 0) -> None:
@@ -32,6 +39,11 @@ class GateTracker:
     @property
     def done(self) -> bool:
         return self.target >= self.track.n_gates
+
+    @property
+    def laps(self) -> int:
+        """Whole laps: every n_gates passes since the last reset (the env's lap count)."""
+        return self.passed // self.track.n_gates
 
     def signed_distance(self, position) -> float:
         """Distance (m) of `position` (3,) in front of the target gate's plane (along its normal)."""
@@ -53,6 +65,6 @@ class GateTracker:
             return None
         self.passed += 1
         nxt = g + 1
-        self.target = nxt % self.track.n_gates if self.track.loop else nxt
+        self.target = nxt % self.track.n_gates if (self.track.loop and not self.once) else nxt
         self._prev = None if self.done else self.signed_distance(position)
         return g

@@ -3,10 +3,10 @@
 Every MAV_CMD_NAV_WAYPOINT item becomes a gate at its position; its yaw (the direction it is
 flown through) is param4 in degrees, or, when param4 is NaN, the horizontal direction to the
 next gate (from the previous gate for the last gate of a mission that does not loop); its side is
-2 x param2 (the acceptance radius) when param2 > 0, else the default 2 m. NAV_TAKEOFF items are
-implied (the vehicle takes off before the gates), NAV_LAND / NAV_RETURN_TO_LAUNCH /
-NAV_LOITER_UNLIM after the gates say what happens after the last gate of a mission that does not
-loop, DO_CHANGE_SPEED is accepted and ignored (the policy flies at its own speed). Any other
+2 x param2 (the acceptance radius) when param2 > 0, else (0 or NaN, PX4's "default") 2 m.
+NAV_TAKEOFF items are implied (the vehicle takes off before the gates), NAV_LAND /
+NAV_RETURN_TO_LAUNCH / NAV_LOITER_UNLIM after the gates say what happens after the last gate of
+a mission flown once (without one, the HX_MIS_END parameter says), DO_CHANGE_SPEED is accepted and ignored (the policy flies at its own speed). Any other
 command is refused with MAV_MISSION_UNSUPPORTED.
 """
 
@@ -103,13 +103,16 @@ class Mission:
     items: the mission items (seq 0..len-1), as uploaded or made from a track.
     track: the gates, the allowed box and whether they loop.
     gate_seq: (G,) item seq of each gate (MISSION_ITEM_REACHED and MISSION_CURRENT report it).
-    end_action: after the last gate of a non-looping mission: "hold", "land" or "rtl".
+    end_action: after the last gate of a mission flown once: "hold", "land" or "rtl" from the
+        mission's own items, or None (the vehicle's HX_MIS_END parameter decides).
+    repeat: the mission starts over after its last gate (HX_MIS_LOOP = 1) and never completes.
     """
 
     items: tuple
     track: Track
     gate_seq: tuple
-    end_action: str = "hold"
+    end_action: str | None = None
+    repeat: bool = False
 
     @property
     def n_gates(self) -> int:
@@ -123,32 +126,36 @@ class Mission:
         return None
 
     @classmethod
-    def from_track(cls, track: Track, home: Home) -> "Mission":
-        """The mission whose waypoints are the track's gates (relative altitudes, param4 = yaw)."""
+    def from_track(cls, track: Track, home: Home, repeat: bool = False) -> "Mission":
+        """The mission whose waypoints are the track's gates (relative altitudes, param4 = yaw).
+
+        The track keeps its own looping geometry (what the policy observes after the last
+        gate); `repeat` says whether the mission starts over after it.
+        """
         items = []
         for i, g in enumerate(track.gates):
             lat, lon, _ = home.to_int(g.position)
             items.append(MissionItem(seq=i, frame=FRAME_GLOBAL_RELATIVE_ALT_INT, command=CMD_WAYPOINT,
                                      param2=g.size / 2, param4=math.degrees(g.yaw), x=lat, y=lon,
                                      z=-float(g.position[2])))
-        return cls(items=tuple(items), track=track, gate_seq=tuple(range(track.n_gates)))
+        return cls(items=tuple(items), track=track, gate_seq=tuple(range(track.n_gates)), repeat=repeat)
 
     @classmethod
     def from_items(cls, items, home: Home, loop: bool, world_radius: float) -> "Mission":
         """Check uploaded items and turn their waypoints into gates; raises MissionRejected."""
         items = tuple(items)
-        positions, yaws, sizes, seqs, end = [], [], [], [], "hold"
+        positions, yaws, sizes, seqs, end = [], [], [], [], None
         for it in items:
             if it.command == CMD_WAYPOINT:
                 positions.append(_checked_position(it, home, world_radius))
                 if not (math.isnan(it.param4) or math.isfinite(it.param4)):
                     raise MissionRejected(INVALID_PARAM4, f"item {it.seq}: yaw must be finite or NaN")
-                if not (math.isfinite(it.param2) and 0.0 <= it.param2 <= 50.0):
-                    raise MissionRejected(INVALID_PARAM2, f"item {it.seq}: acceptance radius must be in [0, 50] m")
+                if not (math.isnan(it.param2) or 0.0 <= it.param2 <= 50.0):
+                    raise MissionRejected(INVALID_PARAM2, f"item {it.seq}: acceptance radius must be in [0, 50] m or NaN")
                 yaws.append(math.radians(it.param4) if math.isfinite(it.param4) else math.nan)
                 sizes.append(2.0 * max(it.param2, 0.1) if it.param2 > 0 else 2.0)
                 seqs.append(it.seq)
-                end = "hold"
+                end = None
             elif it.command in END_ACTIONS:
                 end = END_ACTIONS[it.command]
             elif it.command not in (CMD_TAKEOFF, CMD_CHANGE_SPEED):
@@ -163,7 +170,7 @@ class Mission:
         lo[2], hi[2] = p[:, 2].min() - 2.0, -0.3
         track = Track(name="uploaded mission", gates=gates, bounds_min=tuple(lo), bounds_max=tuple(hi),
                       start_position=(0.0, 0.0, float(p[0, 2])), start_yaw=gates[0].yaw, loop=loop)
-        return cls(items=items, track=track, gate_seq=tuple(seqs), end_action=end)
+        return cls(items=items, track=track, gate_seq=tuple(seqs), end_action=end, repeat=loop)
 
 
 def _checked_position(it: MissionItem, home: Home, world_radius: float) -> np.ndarray:

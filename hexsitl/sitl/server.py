@@ -2,7 +2,7 @@
 
 Each iteration services every link (non-blocking, at most `max_datagrams` datagrams per link so a
 flood cannot starve the simulation), advances the vehicle one control step, turns its events into
-messages and sends the telemetry that is due. With a speed factor s > 0 (the SIM_SPEED parameter)
+messages and sends the telemetry that is due. With a speed factor s > 0 (the HX_SIM_SPEED parameter)
 simulated time runs at s x wall time and the loop waits on the sockets in between; with s = 0
 (`--speed max`) it never sleeps but still services the sockets every step, so a ground station can
 drive a whole flight in seconds of wall time.
@@ -88,7 +88,7 @@ class Server:
         self._pace()
 
     def _pace(self) -> None:
-        speed = self.params["SIM_SPEED"]
+        speed = self.params["HX_SIM_SPEED"]
         now = time.monotonic()
         if speed <= 0:
             self._anchor = None
@@ -167,6 +167,7 @@ class Server:
             self._broadcast(self.telemetry.status_text(4, note))
 
     def _param_changed(self, name, value) -> None:
+        self.vehicle.param_changed(name)
         if self.flight_log is not None:
             self.flight_log.event(self.vehicle.time, f"param {name} = {value:g}")
 

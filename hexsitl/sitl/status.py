@@ -12,9 +12,10 @@ def status_text(server) -> str:
     peers = sum(len(link.active_peers()) for link in server.links)
     gates = v.tracker.passed if v.tracker is not None else 0
     state = "TERMINATED" if v.terminated else ("armed" if v.armed else "disarmed")
-    speed = server.params["SIM_SPEED"]
+    speed = server.params["HX_SIM_SPEED"]
     pace = "max" if speed <= 0 else f"{speed:g}x"
-    text = (f"t {v.time:7.1f} s  {v.mode.label:<7} {state:<8} alt {-pos[2] + 0.0:6.2f} m  "
+    pilot = "" if v.flying is None else f" ({v.flying.value})"
+    text = (f"t {v.time:7.1f} s  {v.mode.label:<7}{pilot} {state:<8} alt {-pos[2] + 0.0:6.2f} m  "
             f"gates {gates:3d}  peers {peers}  speed {pace}")
     if server.handler_errors:
         text += f"  handler errors {server.handler_errors}"

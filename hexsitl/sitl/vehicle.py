@@ -1,8 +1,12 @@
 """The SITL vehicle: a flight-mode state machine over the simulator, one control step at a time.
 
 Takeoff, Hold, Land and RTL fly with the model-based `PositionController` (hover allocation plus
-LQR on the CasADi model) following a setpoint ramped at the speed parameters; Mission flies the
-gates with the ONNX pilot. The vehicle rests on the ground (z = 0) while disarmed or landed. A
+LQR on the CasADi model) following a setpoint ramped at the speed parameters. Mission flies the
+gates leg by leg, each leg with the pilot `pilots.plan_legs` gives it: the ONNX policy (handed
+over at a settled hover before its gate) or the PositionController (`model_leg.ModelLeg`). A
+mission is flown once, then its end action (hold, land or RTL) follows, unless HX_MIS_LOOP
+repeats it. Arming with the policy as a possible pilot runs its preflight check
+(`preflight.py`). The vehicle rests on the ground (z = 0) while disarmed or landed. A
 non-finite state or one outside the world terminates the flight (MAV_STATE_FLIGHT_TERMINATION):
 the body is put back on the ground at home, disarmed, and arming is refused until a reboot.
 It knows nothing of MAVLink: it reports `events` (StatusText, GateReached) to the server.
@@ -20,7 +24,9 @@ from hexsitl.sitl.battery import Battery
 from hexsitl.sitl.events import GateReached, StatusText
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground import euler_to_quat, inside, ramp, rest_on_ground
+from hexsitl.sitl.model_leg import ModelLeg
 from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Severity
+from hexsitl.sitl.pilots import Pilot, PilotMode, plan_legs
 
 MIN_HOLD_ALTITUDE = 0.5  # m: a hold entered in the air stays at least this high
 TOUCHDOWN_TIME = 0.5  # s on the ground in Land before the vehicle counts as landed
@@ -34,6 +40,10 @@ ENTRY_OFFSET = 1.0
 ENTRY_SETTLED = 0.05
 #: s within ARRIVED of the entry point after which the policy takes over even if not that still
 ENTRY_PATIENCE = 3.0
+#: phases of Mission mode in which the gate tracker follows the body
+MISSION_PHASES = ("approach", "policy", "model leg")
+#: HX_MIS_END values
+END_ACTIONS = ("hold", "land", "rtl")
 
 
 def _same_gates(a, b, tol: float = 0.05) -> bool:
@@ -60,6 +70,8 @@ class Vehicle:
         self.dt = float(self.config.dt)
         self.n = int(simulator.nu)
         self.idle = 0.25 * np.asarray(controller.hover_result.u, dtype=float)
+        self.preflight = None  # PreflightResult of the policy (None: not run yet)
+        self._preflight_time = None
         self.mission = self._own_geometry(mission)
         self.battery = battery if battery is not None else Battery()
         self.events: list = []
@@ -77,8 +89,9 @@ class Vehicle:
         self.commands = np.zeros(self.n)
         self.setpoint, self.goal = np.zeros(3), np.zeros(3)
         self.battery.reset()
-        self.tracker = GateTracker(self.mission.track) if self.mission is not None else None
+        self.tracker = self._tracker(self.mission)
         self.mission_state = "not started"
+        self.plan, self.leg, self.flying = None, None, None
 
     @property
     def kin(self):
@@ -111,6 +124,31 @@ class Vehicle:
         g = min(self.tracker.target, self.mission.n_gates - 1)
         return self.mission.gate_seq[g]
 
+    @property
+    def pilot_mode(self) -> PilotMode:
+        return PilotMode(int(self.params["HX_PILOT"]))
+
+    @staticmethod
+    def _tracker(mission):
+        return GateTracker(mission.track, once=not mission.repeat) if mission is not None else None
+
+    def preflight_check(self):
+        """The policy's PreflightResult, run once per HX_PF_TIME value (None without a policy)."""
+        if self.pilot is None:
+            return None
+        seconds = float(self.params["HX_PF_TIME"])
+        if self.preflight is None or self._preflight_time != seconds:
+            from hexsitl.sitl.preflight import check_policy
+
+            self.preflight = check_policy(self.pilot, self.sim.airframes[0], self.config, self.ctrl,
+                                          self._pilot_track(), seconds)
+            self._preflight_time = seconds
+        return self.preflight
+
+    def _policy_fit(self) -> bool:
+        """A policy that passed (or has not yet been given) its preflight check."""
+        return self.pilot is not None and (self.preflight is None or self.preflight.ok)
+
     def _say(self, severity: Severity, text: str) -> None:
         self.events.append(StatusText(severity, text))
 
@@ -126,6 +164,13 @@ class Vehicle:
             return CommandResult.ACCEPTED
         if not self.landed:
             return CommandResult.DENIED
+        if self.pilot is not None and self.pilot_mode is not PilotMode.MODEL:
+            check = self.preflight_check()
+            if not check.ok and self.pilot_mode is PilotMode.POLICY:
+                self._say(Severity.CRITICAL, f"arming refused, preflight: {check.reason}")
+                return CommandResult.DENIED
+            if not check.ok:
+                self._say(Severity.WARNING, f"preflight: {check.reason}; model-based flies")
         self.armed = True
         self._say(Severity.INFO, "armed")
         if self.mode is FlightMode.TAKEOFF:
@@ -146,10 +191,10 @@ class Vehicle:
         return CommandResult.ACCEPTED
 
     def takeoff(self, altitude: float | None) -> CommandResult:
-        """Climb to `altitude` m above home (None or NaN: TKO_ALT) above the present position."""
+        """Climb to `altitude` m above home (None or NaN: MIS_TAKEOFF_ALT) above the present position."""
         if altitude is None or not math.isfinite(altitude):
-            altitude = self.params["TKO_ALT"]
-        if not 0.3 <= altitude <= self.params["SIM_WORLD_ALT"]:
+            altitude = self.params["MIS_TAKEOFF_ALT"]
+        if not 0.3 <= altitude <= self.params["HX_WORLD_ALT"]:
             return CommandResult.DENIED
         if not self.armed or self.terminated:
             self.mode = FlightMode.TAKEOFF
@@ -194,23 +239,29 @@ class Vehicle:
         return CommandResult.ACCEPTED
 
     def start_mission(self, first_seq: int | None = None) -> CommandResult:
-        if self.mission is None or self.pilot is None:
-            self._say(Severity.WARNING, "mission refused: no mission uploaded" if self.pilot else "mission refused: no policy")
+        if self.mission is None:
+            self._say(Severity.WARNING, "mission refused: no mission uploaded")
             return CommandResult.DENIED
         if self.terminated:
             return CommandResult.DENIED
+        if self.pilot_mode is PilotMode.POLICY:
+            check = self.preflight_check()
+            if check is None or not check.ok:
+                self._say(Severity.CRITICAL, "mission refused: policy failed preflight")
+                return CommandResult.DENIED
         if first_seq is not None and not self.set_current(first_seq):
             return CommandResult.DENIED
         if self.tracker.done:
             self.tracker.reset(0)
         self.mode = FlightMode.MISSION
         self.mission_state = "active"
+        self.plan, self.flying = None, None
         if not self.armed:
             self.phase = "idle"
         elif self.landed:
             self.phase = "takeoff"
             pos = self.kin[0]
-            self._start_ramp(np.array([pos[0], pos[1], -self.params["TKO_ALT"]]))
+            self._start_ramp(np.array([pos[0], pos[1], -self.params["MIS_TAKEOFF_ALT"]]))
             self.landed = False
         else:
             self._enter_mission_flight()
@@ -229,12 +280,13 @@ class Vehicle:
     def set_mission(self, mission) -> None:
         """Replace the mission (None: clear it); a mission in flight restarts at its first gate."""
         self.mission = mission = self._own_geometry(mission)
-        self.tracker = GateTracker(mission.track) if mission is not None else None
+        self.tracker = self._tracker(mission)
         self.mission_state = "not started"
+        self.plan = None
         if self.mode is FlightMode.MISSION:
             if mission is None:
                 self.hold()
-            elif self.phase in ("policy", "approach"):
+            elif self.phase in MISSION_PHASES:
                 self._enter_mission_flight()
 
     def reboot(self) -> CommandResult:
@@ -243,6 +295,17 @@ class Vehicle:
         self.reset()
         self._say(Severity.INFO, "rebooted")
         return CommandResult.ACCEPTED
+
+    def param_changed(self, name: str) -> None:
+        """React to a parameter set: HX_PILOT re-plans the legs, HX_MIS_LOOP repeats the mission or not."""
+        if name == "HX_PILOT":
+            self.plan = None
+        elif name == "HX_MIS_LOOP" and self.mission is not None:
+            import dataclasses
+
+            repeat = self.params["HX_MIS_LOOP"] == 1
+            self.mission = dataclasses.replace(self.mission, repeat=repeat)
+            self.tracker.once = not repeat
 
     def set_state(self, state) -> None:
         """Teleport the body to `state` (nx,) (tools and tests; the next step checks it)."""
@@ -271,7 +334,7 @@ class Vehicle:
         p, v = nxt[0:3], nxt[3:6]
         if float(np.linalg.norm(v)) > MAX_SPEED:
             return self.terminate(f"simulation diverged (speed {np.linalg.norm(v):.0f} m/s)")
-        if math.hypot(p[0], p[1]) > self.params["SIM_WORLD_RAD"] or -p[2] > self.params["SIM_WORLD_ALT"]:
+        if math.hypot(p[0], p[1]) > self.params["HX_WORLD_RAD"] or -p[2] > self.params["HX_WORLD_ALT"]:
             return self.terminate("left the world bounds")
         return False
 
@@ -304,15 +367,16 @@ class Vehicle:
 
         A ground station sends waypoints as 1e-7 degree integers (about 1 cm), so the policy's
         own track comes back a few millimetres off; learned racing policies can be that
-        sensitive (docs/sitl.md). Gates within 5 cm of the policy's, in order, with the same
-        looping, are replaced by the policy's exact gates; everything else stays as uploaded.
+        sensitive (docs/sitl.md). Gates within 5 cm of the policy's, in order, are replaced by the
+        policy's exact track (its looping geometry too, so the policy sees what it trained on;
+        whether the mission repeats stays the mission's); everything else stays as uploaded.
         """
         own = self._pilot_track()
-        if mission is None or own is None or own.loop != mission.track.loop or not _same_gates(own, mission.track):
+        if mission is None or own is None or not _same_gates(own, mission.track):
             return mission
         import dataclasses
 
-        return dataclasses.replace(mission, track=dataclasses.replace(mission.track, gates=own.gates))
+        return dataclasses.replace(mission, track=own)
 
     def entry_point(self) -> np.ndarray:
         """(3,) NED point where the policy takes over: ENTRY_OFFSET before the target gate,
@@ -326,17 +390,49 @@ class Vehicle:
         lo, hi = np.asarray(track.bounds_min) + 0.5, np.asarray(track.bounds_max) - 0.5
         return np.clip(point, lo, hi)
 
+    def is_own_track(self) -> bool:
+        """Whether the mission's gates are the policy's own track (snapped by _own_geometry)."""
+        own = self._pilot_track()
+        return self.mission is not None and own is not None and self.mission.track.gates == own.gates
+
+    def _ensure_plan(self) -> None:
+        if self.plan is None:
+            self.plan = plan_legs(self.pilot_mode, self.mission.track, self._pilot_track(), self.is_own_track(),
+                                  self._policy_fit())
+            self._say(Severity.INFO, f"pilot {self.pilot_mode.name.lower()}: {self.plan.summary()}")
+
     def _enter_mission_flight(self) -> None:
-        """Fly (model-based) to the entry point before the target gate, then hand over."""
-        pos = self.kin[0]
-        entry = self.entry_point()
+        """Start the leg towards the target gate with its pilot."""
+        self._ensure_plan()
+        self.tracker.update(self.kin[0])
+        self._start_leg(from_policy=False)
+
+    def _start_leg(self, from_policy: bool) -> None:
+        """Fly towards the target gate: the policy (from a settled hover at its entry point, unless
+        it is already flying) or a model-based leg."""
+        self._ensure_plan()
+        k = self.tracker.target
+        pilot = self.plan.pilots[k]
+        if pilot is not self.flying:
+            why = self.plan.reasons[k]
+            self._say(Severity.INFO, f"leg {k}: {pilot.value}" + (f", {why}" if why and pilot is Pilot.MODEL else ""))
+            self.flying = pilot
+        if pilot is Pilot.MODEL:
+            self.leg = ModelLeg(self.mission.track, k)
+            if from_policy or self.phase not in MISSION_PHASES:
+                self._start_ramp(self.leg.goal(self.kin[0]))
+            self.phase = "model leg"
+            return
+        self.leg = None
+        if from_policy:
+            return
+        pos, entry = self.kin[0], self.entry_point()
         if np.linalg.norm(pos - entry) <= ENTRY_SETTLED and np.linalg.norm(self.state[3:6]) < ENTRY_SETTLED:
             self.phase = "policy"
         else:
             self.phase = "approach"
             self.arrived_time = 0.0
             self._start_ramp(entry)
-        self.tracker.update(pos)
 
     def _command(self) -> np.ndarray:
         if not self.armed:
@@ -349,6 +445,8 @@ class Vehicle:
                 return u
             self._say(Severity.ERROR, "policy output not finite: holding")
             self.hold()
+        elif self.phase == "model leg":
+            self.goal = self.leg.goal(self.state[0:3])
         return self._follow()
 
     def _arrived(self) -> bool:
@@ -372,14 +470,13 @@ class Vehicle:
                 self._enter_mission_flight()
             else:
                 self.mode, self.phase = FlightMode.HOLD, "hold"
-        elif phase == "approach" and self._arrived() and (self._settled() or self._impatient()):
-            if not self._settled():
-                self._say(Severity.WARNING, f"not settled at the entry point after {ENTRY_PATIENCE:g} s: "
-                                            "handing over anyway")
-            self.phase = "policy"
-            self.tracker.update(pos)
-        elif phase == "policy":
+        elif phase in MISSION_PHASES:
             self._mission_step(pos)
+            if (self.phase == "approach" and self._arrived() and (self._settled() or self._impatient())):
+                if not self._settled():
+                    self._say(Severity.WARNING, f"not settled at the entry point after {ENTRY_PATIENCE:g} s: "
+                                                "handing over anyway")
+                self.phase = "policy"
         elif phase == "rtl climb" and self._arrived():
             self.phase = "rtl return"
             self._start_ramp(np.array([0.0, 0.0, self.goal[2]]))
@@ -398,14 +495,20 @@ class Vehicle:
                 self.disarm()
 
     def _mission_step(self, pos) -> None:
+        """Gate passing in every mission phase (the tracker sees each step, as the env's rule does)."""
         track = self.mission.track
         gate = self.tracker.update(pos)
         if gate is not None:
             self.events.append(GateReached(self.mission.gate_seq[gate], gate))
         if self.tracker.done:
             self.mission_state = "complete"
-            self._say(Severity.INFO, "mission complete")
-            {"land": self.land, "rtl": self.rtl}.get(self.mission.end_action, self.hold)()
-        elif not inside(pos, track.bounds_min, track.bounds_max):
+            end = self.mission.end_action or END_ACTIONS[int(self.params["HX_MIS_END"])]
+            self._say(Severity.INFO, f"mission complete: {end}")
+            self.flying, self.leg = None, None
+            {"land": self.land, "rtl": self.rtl}.get(end, self.hold)()
+        elif self.phase != "approach" and not inside(pos, track.bounds_min, track.bounds_max):
             self._say(Severity.WARNING, "left the mission area: holding")
+            self.flying, self.leg = None, None
             self.hold()
+        elif gate is not None:
+            self._start_leg(from_policy=self.phase == "policy")

@@ -1,0 +1,66 @@
+"""The policy's preflight check: fly it for a few simulated seconds in a throwaway simulator.
+
+Before the vehicle arms with the policy as pilot, `check_policy` starts a fresh Simulator of the
+same body and physics at a hover 1 m before the first gate of the policy's own track, aimed at
+it (where hexsitl's training episodes start, StartConfig.gate_offset), and lets the policy fly for
+HX_PF_TIME seconds. It fails when the state stops being finite, the body leaves the track's
+crash box (the env's out-of-bounds rule, EnvConfig.bounds, which includes the ground), or the
+policy outputs a non-finite command. The vehicle's own simulator and state are never touched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hexsitl.sitl.gates import GateTracker
+
+ENTRY_OFFSET = 1.0  # m before gate 0, as StartConfig.gate_offset
+
+
+@dataclass(frozen=True)
+class PreflightResult:
+    """ok: the policy held the body; reason: why not ('' when ok); flown: simulated s; gates passed."""
+
+    ok: bool
+    reason: str
+    flown: float
+    gates: int
+
+
+def start_state(controller, track) -> np.ndarray:
+    """Hover state (nx,) ENTRY_OFFSET m before gate 0 of `track`, facing through it."""
+    pos = track.gate_positions[0] - ENTRY_OFFSET * track.gate_normals[0]
+    yaw = float(track.gate_yaws[0]) - float(controller.linearisation.euler_hover[2])
+    return controller.hover_state(pos, yaw)
+
+
+def check_policy(pilot, airframe, config, controller, track, seconds: float) -> PreflightResult:
+    """Fly `pilot` (an OnnxPilot) on `track` for `seconds` from a hover; see the module doc."""
+    from hexsitl.env.config import EnvConfig
+    from hexsitl.simulator import Simulator
+
+    if track is None:
+        return PreflightResult(False, "the policy's metadata has no track to check it on", 0.0, 0)
+    sim = Simulator(airframe, config)
+    lo, hi = EnvConfig().bounds(track)
+    state = start_state(controller, track)
+    tracker = GateTracker(track)
+    tracker.update(state[0:3])
+    dt = float(config.dt)
+    steps = int(round(seconds / dt))
+    for i in range(steps):
+        u = pilot.act(state, track, tracker.target)
+        if not np.all(np.isfinite(u)):
+            return PreflightResult(False, f"non-finite command at {i * dt:.2f} s", i * dt, tracker.passed)
+        state = np.asarray(sim.step(state[None], u[None])[0], dtype=float)
+        t = (i + 1) * dt
+        if not np.all(np.isfinite(state)) or bool(np.any(getattr(sim, "invalid", False))):
+            return PreflightResult(False, f"diverged at {t:.2f} s", t, tracker.passed)
+        p = state[0:3]
+        if np.any(p < lo) or np.any(p > hi):
+            where = "hit the ground" if p[2] > hi[2] else "left box"
+            return PreflightResult(False, f"{where} at {t:.2f} s", t, tracker.passed)
+        tracker.update(p)
+    return PreflightResult(True, "", steps * dt, tracker.passed)
