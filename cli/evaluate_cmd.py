@@ -43,7 +43,8 @@ def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
                 trk = str(p / TRACK)
         _, trk = resolve_inputs("hexacopter", trk)
         with output_file(png, force=force, suffixes=PNG) as tmp:
-            save_track_png(trk, tmp, trajectory=result.trajectory, speeds=result.speeds, subtitle=_outcome(result))
+            save_track_png(trk, tmp, trajectory=result.trajectory, speeds=result.speeds, subtitle=_outcome(result),
+                           dt=_dt())
         data["png"] = png
     emit(data, as_json, lambda d: click.echo(
         f"gates {d['gates']}  lap time {d['lap_time'] if d['lap_time'] is None else round(d['lap_time'], 2)} s  "
@@ -51,11 +52,16 @@ def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
         f"crashed {d['crashed']} ({d['crash']})"))
 
 
-def _outcome(result) -> str:
-    """The flight's result in words, for the figure's title."""
+def _dt() -> float:
+    """Seconds per step of the evaluation flight (its trajectory has one sample per step)."""
     from hexsitl.learning.evaluate import evaluation_config
 
-    seconds = result.steps * evaluation_config("realistic").physics.dt
+    return evaluation_config("realistic").physics.dt
+
+
+def _outcome(result) -> str:
+    """The flight's result in words, for the figure's title."""
+    seconds = result.steps * _dt()
     end = f"crashed ({result.crash.replace('_', ' ')})" if result.crashed else result.crash.replace("_", " ")
     lap = "" if result.lap_time is None else f", lap {result.lap_time:.2f} s"
     return f"{result.gates} gates in {seconds:.2f} s{lap}; {end}"
