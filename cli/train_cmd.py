@@ -14,6 +14,26 @@ from hexsitl.learning.config import TrainConfig
 DEFAULTS = TrainConfig()
 
 
+class Threads(click.ParamType):
+    """A positive whole number of torch threads, or "auto"."""
+
+    name = "N|auto"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int) and not isinstance(value, bool) and value >= 1:
+            return value
+        text = str(value).strip().lower()
+        if text == "auto":
+            return "auto"
+        try:
+            n = int(text)
+        except ValueError:
+            n = 0
+        if n < 1:
+            self.fail(f"{value!r} is neither a whole number >= 1 nor 'auto'.", param, ctx)
+        return n
+
+
 @click.command()
 @click.option("--model", "model", default="hexacopter", show_default=True, help="Airframe name or TOML path.")
 @click.option("--track", default="circle", show_default=True, help="Track name or TOML path.")
@@ -24,7 +44,8 @@ DEFAULTS = TrainConfig()
               help="Wall-clock budget (NOT reproducible to the step).")
 @click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--physics", type=click.Choice(["realistic", "paper"]), default="realistic", show_default=True)
-@click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True, help="torch threads.")
+@click.option("--threads", type=Threads(), default="auto", show_default=True,
+              help="torch threads, or auto: the cores free at the start, 1 on a busy machine, at most 2.")
 @click.option("--n-envs", type=click.IntRange(min=1), default=None, help=f"Parallel envs (default {DEFAULTS.n_envs}).")
 @click.option("--n-steps", type=click.IntRange(min=1), default=None, help=f"Rollout length per env (default {DEFAULTS.n_steps}).")
 @click.option("--batch-size", type=click.IntRange(min=2), default=None,
@@ -53,7 +74,8 @@ def train(model, track, steps, minutes, seed, physics, threads, n_envs, n_steps,
     t0 = time.monotonic()
     with output_folder(out_dir, force=force) as tmp, training_progress(progress and not as_json, steps) as cb:
         result = run_training(model, track, config, tmp, progress=cb)
-    data = {"out": str(out_dir), "steps": result.steps, "seconds": round(result.seconds, 2),
+    data = {"out": str(out_dir), "steps": result.steps, "threads": result.threads,
+            "seconds": round(result.seconds, 2),
             "wall_seconds": round(time.monotonic() - t0, 2),
             "steps_per_second": round(result.steps / max(result.seconds, 1e-9)),
             "episodes": int(result.episode_rewards.size),
@@ -62,7 +84,7 @@ def train(model, track, steps, minutes, seed, physics, threads, n_envs, n_steps,
         data["kept_steps"], data["kept_gates"] = result.kept["steps"], result.kept["gates"]
     emit(data, as_json, lambda d: click.echo(
         f"trained {d['steps']:,} steps in {d['wall_seconds']} s ({d['seconds']} s of PPO, "
-        f"{d['steps_per_second']:,} steps/s); "
+        f"{d['steps_per_second']:,} steps/s, {d['threads']} torch thread{'s' if d['threads'] > 1 else ''}); "
         f"{d['episodes']} episodes, last mean gates {d['final_mean_gates']:.1f}"
         + (f"; kept the policy of step {d['kept_steps']:,} ({d['kept_gates']} gates)" if "kept_steps" in d else "")
         + f" -> {d['out']}"))

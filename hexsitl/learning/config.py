@@ -4,11 +4,76 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import time
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from hexsitl.errors import ConfigError, FileFormatError
 from hexsitl.tomlio import read_toml
+
+
+#: `threads = "auto"` never picks more than this: two threads are the most measured to help the
+#: PPO update (docs/learning.md, "Threads"); more are untested
+AUTO_MAX_THREADS = 2
+#: a core counts as free when at least this fraction of it was idle during the sample
+FREE_CORE_IDLE = 0.75
+
+
+def _cpu_times():
+    """(total, idle) jiffies of all CPUs from /proc/stat; idle includes iowait, steal is busy."""
+    with open("/proc/stat") as fh:
+        values = [int(v) for v in fh.readline().split()[1:9]]
+    return sum(values), values[3] + values[4]
+
+
+def busy_cores(sample_seconds: float = 0.25) -> float:
+    """Cores kept busy by other processes (machine-wide), measured now.
+
+    On Linux: /proc/stat sampled over `sample_seconds` while this process sleeps, so only the
+    others count. Elsewhere (or if unreadable): the 1-minute load average, which also counts
+    this process's own recent work and lags a minute behind.
+    """
+    try:
+        total0, idle0 = _cpu_times()
+        time.sleep(sample_seconds)
+        total1, idle1 = _cpu_times()
+        if total1 > total0:
+            return (os.cpu_count() or 1) * (1.0 - (idle1 - idle0) / (total1 - total0))
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return 0.0
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def auto_threads(busy: float | None = None, cores: int | None = None) -> int:
+    """The torch thread count for `threads = "auto"`: the free cores, 1 to AUTO_MAX_THREADS.
+
+    free = cores - busy (cores: this process's usable cores; busy: `busy_cores()`), a core
+    counting when at least FREE_CORE_IDLE of it is idle. One thread whenever the machine is
+    busy: two OpenMP threads that share a core with another process spin and collapse (8k
+    env-steps/s against 24k at one thread, docs/learning.md), while on free cores they gain
+    about 1.6x in the update.
+    """
+    cores = usable_cores() if cores is None else int(cores)
+    busy = busy_cores() if busy is None else float(busy)
+    free = min(cores, (os.cpu_count() or cores) - busy)
+    return max(1, min(AUTO_MAX_THREADS, cores, math.floor(free + (1.0 - FREE_CORE_IDLE) + 1e-9)))
+
+
+def resolve_threads(threads) -> int:
+    """A config's `threads` as a count: itself, or `auto_threads()` for "auto"."""
+    return auto_threads() if threads == "auto" else int(threads)
 
 
 def _is_int(value) -> bool:
@@ -47,7 +112,9 @@ class TrainConfig:
             where the fitness flight starts (evolution's lab preset: 0.75).
         bounds_margin: (m) x, y, z widening of the out-of-bounds box during training only (the
             room the public code's current tracks give); evaluation uses the track's bounds.
-        threads: torch threads (set per training; evolution workers use 1).
+        threads: torch threads, or "auto" (the default): the cores free when the training
+            starts, 1 when the machine is busy, at most 2 (`auto_threads`). The count used is
+            saved in the policy's config.toml and summary.json. Evolution workers use 1.
         keep_best_every: evaluate the paper's fitness (deterministic 12 s rollout from the
             start) every this many env steps, between PPO updates and at the end, and save
             the best policy seen instead of the final one; None saves the final policy, as
@@ -79,7 +146,7 @@ class TrainConfig:
     start_random: bool | None = True
     random_gate: float = 1.0
     bounds_margin: tuple[float, float, float] = (2.0, 2.0, 4.5)
-    threads: int = 1
+    threads: int | str = "auto"
     keep_best_every: int | None = None
     tensorboard: str | None = None
     backend: str = "auto"
@@ -109,8 +176,6 @@ class TrainConfig:
                               f"of batch_size ({self.batch_size})")
         if not 0.0 <= float(self.random_gate) <= 1.0:
             raise ConfigError(f"random_gate must be a probability in [0, 1], got {self.random_gate!r}")
-        if self.threads < 1:
-            raise ConfigError("threads must be at least 1")
         if self.keep_best_every is not None and self.keep_best_every < 1:
             raise ConfigError("keep_best_every must be a positive number of env steps (or absent)")
 
@@ -124,8 +189,8 @@ class TrainConfig:
             raise ConfigError("n_envs * n_steps must be at least 2 (one rollout of one env step cannot train PPO)")
         if not _is_int(self.seed) or not 0 <= self.seed < 2**32:
             raise ConfigError(f"seed must be a whole number in [0, 2**32 - 1], got {self.seed!r}")
-        if not _is_int(self.threads):
-            raise ConfigError(f"threads must be a whole number, got {self.threads!r}")
+        if self.threads != "auto" and not (_is_int(self.threads) and self.threads >= 1):
+            raise ConfigError(f"threads must be a whole number >= 1 or 'auto', got {self.threads!r}")
         if not self.net_arch or min(self.net_arch) < 1:
             raise ConfigError(f"net_arch must list positive layer widths, got {list(self.net_arch)}")
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from hexsitl.env.config import EnvConfig, StartConfig
 from hexsitl.learning import artifacts as art
-from hexsitl.learning.config import TrainConfig
+from hexsitl.learning.config import TrainConfig, resolve_threads
 from hexsitl.models.dynamics import PhysicsConfig
 
 
@@ -31,6 +31,7 @@ class TrainResult:
     episode_steps: np.ndarray
     episode_gates: np.ndarray
     kept: dict | None = None
+    threads: int = 1  # the torch threads it ran with ("auto" resolved)
 
 
 def env_config_for(config: TrainConfig) -> EnvConfig:
@@ -156,7 +157,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
         init_from: a trained policy folder to start from (its weights and normalisation, see
             `warm_start`; evolution's inheritance); None trains from scratch.
     The step budget is rounded up to whole rollouts (n_envs * n_steps). With the same seed,
-    thread count, machine and step budget the result is identical.
+    thread count, machine and step budget the result is identical; `threads = "auto"` picks the
+    count from the cores free at the start (config.toml records the count used).
     """
     import torch
     from stable_baselines3.common.utils import set_random_seed
@@ -172,8 +174,10 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     if out_dir.exists():
         shutil.rmtree(out_dir)
     out_dir.mkdir(parents=True)
+    threads = resolve_threads(config.threads)
+    config = config.replace(threads=threads)  # saved as run: a rerun of config.toml repeats it
     previous_threads = torch.get_num_threads()
-    torch.set_num_threads(config.threads)
+    torch.set_num_threads(threads)
     try:
         set_random_seed(config.seed)
         core = make_core(airframe, track, env_config_for(config), n_envs=config.n_envs,
@@ -216,7 +220,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     art.write_episodes(out_dir / art.EPISODES, raw.episodes)
     steps = int(model.num_timesteps)
     summary = {"steps": steps, "seconds": seconds, "steps_per_second": steps / max(seconds, 1e-9),
-               "episodes": len(raw.episodes), "seed": config.seed, "physics": config.physics}
+               "episodes": len(raw.episodes), "seed": config.seed, "physics": config.physics,
+               "threads": threads}
     if keeper is not None:
         summary["checkpoints"], summary["kept"] = keeper.records, kept
     if warm is not None:
@@ -225,7 +230,7 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     eps = raw.episodes
     return TrainResult(out_dir, steps, seconds,
                        np.array([e["return"] for e in eps]), np.array([e["step"] for e in eps], dtype=np.int64),
-                       np.array([e["gates"] for e in eps], dtype=np.int64), kept)
+                       np.array([e["gates"] for e in eps], dtype=np.int64), kept, threads)
 
 
 def rollout_budget(config: TrainConfig) -> int:
