@@ -135,3 +135,116 @@ def test_env_start_observation_is_hand_computed(physics, backend):
     obs, *_ = env.step(np.zeros(6, np.float32))
     expect = observe(env.core.states, physics, GATES, YAWS, np.array([0]))[0]
     np.testing.assert_allclose(obs, expect.astype(np.float32), rtol=1e-6, atol=1e-6)
+
+
+# -- the exported C observation builder (exporters/c/hexsitl_observation.h) ------------------------
+_C_HARNESS = r"""
+/* test harness: states (n, nx) of paper (Euler) or realistic (quaternion) physics -> obs (n, 16) */
+__attribute__((visibility("default")))
+void test_observe(const double* states, long n, long nx, int quaternion, const double* gate, double gate_yaw,
+                  const double* next, double next_yaw, int has_next, float* obs) {
+    for (long i = 0; i < n; ++i) {
+        const double* s = states + i * nx;
+        double euler[3];
+        if (quaternion) hexsitl_quat_to_euler(s + 6, euler);
+        else for (int k = 0; k < 3; ++k) euler[k] = s[6 + k];
+        hexsitl_observation(s, s + 3, euler, s + (quaternion ? 10 : 9), gate, gate_yaw, next, next_yaw,
+                            has_next, obs + 16 * i);
+    }
+}
+"""
+ANGLES = [6, 7, 8, 15]
+
+
+def c_observe(states, quaternion: bool, gates, yaws, has_next: bool = True):
+    """Observations (N, 16) float32 of the C builder for target gate 0, next gate 1."""
+    import ctypes
+    from importlib import resources
+
+    from hexsitl import cbuild
+
+    if cbuild.find_compiler() is None:
+        pytest.skip("needs a C compiler")
+    header = (resources.files("hexsitl.exporters") / "c" / "hexsitl_observation.h").read_text()
+    # contraction off: the test compares the formulas, not a compiler's fused multiply-adds
+    lib = cbuild.load_library(cbuild.build_library(header + _C_HARNESS, "test-c-observation",
+                                                   extra_flags=("-ffp-contract=off",)))
+    s = np.ascontiguousarray(states, dtype=np.float64)
+    g = np.ascontiguousarray(gates, dtype=np.float64)
+    out = np.zeros((s.shape[0], OBS_SIZE), np.float32)
+    P, D, L = ctypes.c_void_p, ctypes.c_double, ctypes.c_long
+    lib.test_observe.argtypes = [P, L, L, ctypes.c_int, P, D, P, D, ctypes.c_int, P]
+    lib.test_observe(s.ctypes.data, s.shape[0], s.shape[1], int(quaternion), g[0].ctypes.data, float(yaws[0]),
+                     g[1].ctypes.data, float(yaws[1]), int(has_next), out.ctypes.data)
+    return out
+
+
+def assert_obs_close(got, expect):
+    """float32 C observations against float64 numpy; angles compared modulo 2 pi (a wrap at +-pi)."""
+    other = [i for i in range(OBS_SIZE) if i not in ANGLES]
+    np.testing.assert_allclose(got[:, other], expect[:, other], rtol=1e-6, atol=1e-5)
+    np.testing.assert_allclose(wrap_pi(got[:, ANGLES] - expect[:, ANGLES]), 0.0, atol=2e-6)
+
+
+def flown_realistic_states(n_envs=48, steps=120, seed=5):
+    """States of the realistic hexacopter flown from hover with random commands: tumbling
+    attitudes, quaternions as the simulator leaves them, spinning rotors."""
+    from hexsitl.models.airframe import Airframe
+    from hexsitl.models.dynamics import PhysicsConfig
+    from hexsitl.models.hover import hover
+    from hexsitl.simulator import Simulator
+
+    body = Airframe.load("hexacopter")
+    sim = Simulator([body] * n_envs, PhysicsConfig("realistic"))
+    u_hover = np.clip(hover(body).u, 0, 1)
+    x = sim.initial_state(u_hover)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        x = sim.step(x, np.clip(u_hover + rng.normal(0.0, 0.35, (n_envs, 6)), 0.0, 1.0))
+        out.append(x.copy())
+    states = np.concatenate(out)
+    return states[np.all(np.isfinite(states), axis=1) & np.all(np.abs(states) < 1e4, axis=1)]
+
+
+def test_c_quaternion_path_equals_numpy_on_flown_realistic_states():
+    states = flown_realistic_states()
+    euler = quat_to_euler(states[:, 6:10])
+    # the flight covers the cases: large attitudes of every sign, fast rates
+    assert states.shape[0] > 4000 and states.shape[1] == 19
+    assert np.abs(euler[:, 0]).max() > 2.5 and np.abs(euler[:, 1]).max() > 1.2 and np.ptp(euler[:, 2]) > 5.0
+    assert np.abs(states[:, 10:13]).max() > 10.0
+    rng = np.random.default_rng(6)
+    gates, yaws = rng.normal(0, 3, (2, 3)), np.array([2.9, -2.2])
+    target = np.zeros(len(states), int)
+    assert_obs_close(c_observe(states, True, gates, yaws), observe(states, "realistic", gates, yaws, target))
+    # a one-gate track that does not loop: no gate after the target
+    alone = observe(states, "realistic", gates[:1], yaws[:1], target, loop=False)
+    assert np.all(alone[:, 12:16] == 0.0)
+    assert_obs_close(c_observe(states, True, gates, yaws, has_next=False), alone)
+
+
+def test_c_quaternion_path_near_gimbal_lock_and_with_negated_quaternions():
+    """Pitch within 1e-3 rad of +-90 deg, yaw across +-pi, and -q (the same rotation)."""
+    rows = []
+    for pitch in (PI / 2 - 1e-3, -PI / 2 + 1e-3, 1.2, -1.2):
+        for yaw in (PI - 1e-4, -PI + 1e-4, 0.3):
+            for roll in (-3.0, 0.7, 3.1):
+                rows.append(realistic_state(euler=np.array([roll, pitch, yaw])))
+    states = np.array(rows)
+    negated = states.copy()
+    negated[:, 6:10] *= -1.0
+    states = np.concatenate([states, negated])
+    gates, yaws = GATES[:2], YAWS[:2]
+    expect = observe(states, "realistic", gates, yaws, np.zeros(len(states), int))
+    assert_obs_close(c_observe(states, True, gates, yaws), expect)
+    # the observation of -q is that of q
+    half = len(rows)
+    np.testing.assert_allclose(wrap_pi(expect[half:, ANGLES] - expect[:half, ANGLES]), 0.0, atol=1e-9)
+
+
+def test_c_euler_path_equals_numpy_on_paper_states():
+    rng = np.random.default_rng(1)
+    states = np.concatenate([rng.normal(0, 2, (300, 6)), rng.uniform(-4, 4, (300, 3)), rng.normal(0, 2, (300, 3))], 1)
+    expect = observe(states, "paper", GATES, YAWS, np.zeros(300, int))
+    assert_obs_close(c_observe(states, False, GATES, YAWS), expect)
