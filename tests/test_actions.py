@@ -54,7 +54,8 @@ BIAS = np.array([-1.5, -1.0, -0.3, 0.0, 0.3, 0.999, 1.0, 2.0])
 
 
 def test_numpy_forward_of_the_export_maps_with_the_function():
-    np.testing.assert_array_equal(linear_policy(BIAS).forward(np.zeros((3, 16))), np.tile(actions_to_commands(BIAS), (3, 1)))
+    got = linear_policy(BIAS).forward(np.zeros((3, 16)))
+    np.testing.assert_array_equal(got, np.tile(actions_to_commands(BIAS), (3, 1)))
 
 
 @pytest.mark.skipif(find_spec("onnx") is None or find_spec("onnxruntime") is None, reason="needs onnx and onnxruntime")
