@@ -30,7 +30,8 @@ class OnnxPolicy:
         try:
             self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types
-            raise FileFormatError(self.path, None, f"not a loadable ONNX model ({str(exc).splitlines()[0][:200]})") from None
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise FileFormatError(self.path, None, f"not a loadable ONNX model ({first})") from None
         self.n_act = check_signature(self.path, [(i.name, i.shape) for i in self.session.get_inputs()],
                                      [(o.name, o.shape) for o in self.session.get_outputs()])
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
