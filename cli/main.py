@@ -25,6 +25,7 @@ COMMANDS = {
     "compare": "hexsitl.cli.compare_cmd:compare",
     "bench": "hexsitl.cli.bench_cmd:bench",
     "demo": "hexsitl.cli.demo_cmd:demo",
+    "cache": "hexsitl.cli.cache_cmd:cache",
 }
 
 

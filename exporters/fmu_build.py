@@ -2,14 +2,16 @@
 
 The dynamics come from casadi.CodeGenerator; every symbol it exports carries a unique prefix
 (`hexsitl_<12 hex>_`, a hash of the body, the physics and the wrapper), and the binary is built
-with -fvisibility=hidden so that only the standard fmi2* functions are exported.
+with -fvisibility=hidden so that only the standard fmi2* functions are exported. The binary is
+compiled by `hexsitl.cbuild.build`, the build path of every hexsitl C library (cached by
+content, one compile per key across processes, HEXSITL_NO_COMPILER honoured), with portable
+flags (no -march=native: an FMU runs on other machines).
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-import subprocess
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
@@ -17,7 +19,8 @@ from pathlib import Path
 
 import casadi as ca
 
-from hexsitl.errors import ExportError, require
+from hexsitl import cbuild
+from hexsitl.errors import ExportError, SimulationError, require
 from hexsitl.exporters.fmu_model import FmuLayout
 from hexsitl.models.dynamics import ParamLayout, Physics, PhysicsConfig
 
@@ -107,15 +110,10 @@ def generate_sources(functions: dict, layout: FmuLayout, config: PhysicsConfig, 
     """Generate the C of `functions` (step, deriv, outputs) and assemble all source files."""
     name = f"{prefix}dynamics"
     with tempfile.TemporaryDirectory(prefix="hexsitl_cg_") as tmp:
-        cwd = os.getcwd()
-        os.chdir(tmp)  # CodeGenerator writes into the working directory
-        try:
-            gen = ca.CodeGenerator(f"{name}.c", {"with_header": True, "prefix": prefix})
-            for key in ("step", "deriv", "outputs"):
-                gen.add(functions[key])
-            gen.generate()
-        finally:
-            os.chdir(cwd)
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": True, "prefix": prefix})
+        for key in ("step", "deriv", "outputs"):
+            gen.add(functions[key])
+        gen.generate(f"{tmp}{os.sep}")  # the folder as the files' prefix: no change of directory
         dyn_c = (Path(tmp) / f"{name}.c").read_text()
         dyn_h = (Path(tmp) / f"{name}.h").read_text()
     files = {**wrapper_sources(), f"{name}.c": dyn_c, f"{name}.h": dyn_h,
@@ -124,29 +122,26 @@ def generate_sources(functions: dict, layout: FmuLayout, config: PhysicsConfig, 
 
 
 def find_compiler() -> str:
-    """The C compiler (CC, else gcc, else cc); ExportError when there is none."""
-    for candidate in (os.environ.get("CC"), "gcc", "cc"):
-        if candidate and shutil.which(candidate):
-            return shutil.which(candidate)
-    raise ExportError("no C compiler found (install gcc or set CC): the FMU binary is compiled at export time")
+    """Path of the C compiler (hexsitl.cbuild's: CC, else gcc, else cc); ExportError when there is
+    none or HEXSITL_NO_COMPILER is set."""
+    compiler = cbuild.find_compiler()
+    if compiler is None:
+        raise ExportError(f"{cbuild.no_compiler_reason()}: the FMU binary is compiled at export time")
+    return compiler.path
 
 
 def compile_binary(sources: FmuSources, out: Path, timeout: float = 300.0) -> Path:
-    """Compile sources into the shared library `out` with the FMI 2.0 headers of fmpy."""
-    compiler = find_compiler()
+    """Compile sources into the shared library `out` with the FMI 2.0 headers of fmpy (through
+    the build cache: an FMU of the same sources and compiler is compiled once)."""
+    find_compiler()
     headers = fmi2_headers()
-    with tempfile.TemporaryDirectory(prefix="hexsitl_fmu_") as tmp:
-        for fname, text in sources.files.items():
-            (Path(tmp) / fname).write_text(text)
-        cmd = [compiler, *CFLAGS, f"-I{headers}", f"-I{tmp}",
-               *[str(Path(tmp) / f) for f in sources.c_files], "-o", str(out), "-lm"]
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise ExportError(f"compiling the FMU binary took longer than {timeout:.0f} s") from None
-    if proc.returncode != 0:
-        first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr.strip()[:300])
-        raise ExportError(f"compiling the FMU binary failed: {first}")
+    try:
+        built = cbuild.build("fmu", sources.files, CFLAGS + (f"-I{headers}",), timeout=timeout)
+    except SimulationError as exc:
+        lines = str(exc).splitlines()
+        first = next((ln for ln in lines[1:] if "error" in ln), lines[-1] if lines else str(exc))
+        raise ExportError(f"compiling the FMU binary failed: {first.strip()}") from None
+    shutil.copyfile(built, out)
     return out
 
 

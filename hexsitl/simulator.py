@@ -12,10 +12,12 @@ bodies are not affected. The caller decides what to do with flagged bodies (rese
 
 from __future__ import annotations
 
+import ctypes
 import numbers
 import warnings
 from collections.abc import Sequence
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,6 +32,19 @@ from hexsitl.models.dynamics import (
     state_names,
     state_size,
 )
+
+
+class CompiledKernel(NamedTuple):
+    """The compiled batch a Simulator steps with, for C code that calls it directly (the env core).
+
+    address: of `void f(x, u, packed, x_out, invalid, long n, int threads)` (codegen's
+        `packed_symbol`); chunk: bodies per chunk of its parameter layout; packed: the
+        Simulator's own packed parameters (`pack_params`), kept current by `set_airframe`.
+    """
+
+    address: int
+    chunk: int
+    packed: np.ndarray
 
 
 class Simulator:
@@ -112,6 +127,14 @@ class Simulator:
     def backend(self) -> str:
         """"compiled" (generated C) or "casadi" (the fallback evaluator)."""
         return "casadi" if self._batch is None else "compiled"
+
+    @property
+    def kernel(self) -> CompiledKernel | None:
+        """The compiled batch and the packed parameters it reads; None on the CasADi fallback."""
+        if self._batch is None:
+            return None
+        return CompiledKernel(ctypes.cast(self._batch, ctypes.c_void_p).value, self._chunk,
+                              self._packed)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -278,8 +301,6 @@ def _compiled_batch(config: PhysicsConfig, n_rotors: int, exact: bool):
 
 @lru_cache(maxsize=None)
 def _build(config: PhysicsConfig, n_rotors: int, exact: bool, compiler):
-    import ctypes
-
     from hexsitl import cbuild, codegen
 
     generated = codegen.step_source(config, n_rotors, exact=exact)

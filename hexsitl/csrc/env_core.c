@@ -14,26 +14,30 @@
  * library's atan2 alone took longer than the physics), numpy its own SIMD versions (within 1
  * ulp). They do not feed back into the state.
  *
- * hexsitl/env/ccore.py prepends `#define HXE_PREFIX hexsitl_env_<hash>_`, pastes env_math.h in
- * place of its #include (the cached build compiles one file) and mirrors the
- * struct hxe_env field by field with ctypes (checked through HXE(layout)). Only HXE(step),
- * HXE(reset), HXE(observe), HXE(euler) and HXE(layout) are exported (-fvisibility=hidden).
+ * hexsitl/env/ccore.py prepends `#define HXE_PREFIX hexsitl_env_<hash>_` and builds this file
+ * with env_math.h, env_fields.h and pool.c beside it (hexsitl.cbuild). The struct hxe_env is
+ * declared from env_fields.h, the one description that ccore.py also turns into its ctypes
+ * mirror; HXE(fields) reports the compiled layout so that ccore.py can check the two field by
+ * field. Settings and constants of the Python side (crash reasons, RNG draw indices, the
+ * divergence limit) travel through the struct; nothing here copies them. Threads come from
+ * pool.c (passive waiting), the same pool as the simulator's batch loop. Only HXE(step),
+ * HXE(reset), HXE(observe), HXE(euler), HXE(fields) and HXE(constants) are exported
+ * (-fvisibility=hidden).
  * Layouts: states (N, nx), actions (N, nu), obs (N, 16), all row-major float64; parameters
  * packed per physics chunk (hexsitl.simulator.pack_params).
  */
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
-#ifdef _OPENMP
-#include <omp.h>
-#endif
 
-#include "env_math.h" /* hexsitl/env/ccore.py pastes it in place of this line */
+#include "env_math.h"
 
 #define HXE_EXPORT __attribute__((visibility("default")))
 #define HXE_CAT2(a, b) a##b
 #define HXE_CAT(a, b) HXE_CAT2(a, b)
 #define HXE(s) HXE_CAT(HXE_PREFIX, s)
+#define HX_NAME(s) HXE(s) /* the worker pool's symbols carry this library's prefix */
+#include "pool.c"
 #define HXE_OBS 16
 #define HXE_BLOCK 128 /* envs per block of the step: a multiple of the physics chunk */
 
@@ -42,34 +46,22 @@
 typedef void (*hxe_physics_fn)(const double*, const double*, const double*, double*,
                                unsigned char*, long, int);
 
+/* C type of each kind of env_fields.h */
+#define HXE_TYPE_I64 int64_t
+#define HXE_TYPE_U64 uint64_t
+#define HXE_TYPE_F64 double
+#define HXE_TYPE_CF64P const double*
+#define HXE_TYPE_F64P double*
+#define HXE_TYPE_I64P int64_t*
+#define HXE_TYPE_U8P unsigned char*
+#define HXE_TYPE_VOIDP void*
+
 typedef struct {
-    /* sizes and settings */
-    int64_t n_envs, nx, nu, n_params, n_gates, episode_steps;
-    int64_t paper, loop, randomise, hover_start, threads;
-    int64_t reason_none, reason_oob, reason_nonfinite, reason_timeout, reason_finished;
-    /* draw indices of the counter RNG (hexsitl/env/starts.py D_*) */
-    int64_t draw_gate, draw_gate_pick, draw_pos, draw_vel, draw_att, draw_rates;
-    uint64_t seed;
-    double dt, crash_reward, rate_penalty, random_gate, start_yaw, start_offset;
-    double start_pos[3], lo[3], hi[3];
-    double pos_w[3], vel_w[3], att_w[3], rate_w[3];
-    /* track tables: gate_pos/gate_normal (G, 3); gate_yaw/cos/sin/half (G,); gate_next (G, 4) =
-       observation entries 12-15 while gate g is the target */
-    const double *gate_pos, *gate_yaw, *gate_cos, *gate_sin, *gate_normal, *gate_half, *gate_next;
-    /* bodies: params packed per physics chunk (ceil(N / chunk), np, chunk), the chunk dividing
-       HXE_BLOCK; hover_quat (N, 4); hover_omega (N, nu) */
-    const double *params, *hover_quat, *hover_omega;
-    void* physics;
-    /* env state (N,) each, states (N, nx) */
-    double *states, *ep_return, *lap_time_sum, *d_prev;
-    int64_t *episode, *target, *t, *gates, *lap_start, *laps;
-    /* scratch: commands (N, nu), prev_pos (N, 3), invalid (N,) */
-    double *commands, *prev_pos;
-    unsigned char* invalid;
-    /* outputs: obs and terminal_obs (N, 16); the rest (N,); ep values valid where done */
-    double *obs, *reward, *terminal_obs, *out_return, *out_lap_time;
-    unsigned char *terminated, *truncated, *done;
-    int64_t *out_length, *out_gates, *out_laps, *out_crash;
+#define HXE_FIELD(kind, name) HXE_TYPE_##kind name;
+#define HXE_ARRAY(kind, name, count) HXE_TYPE_##kind name[count];
+#include "env_fields.h"
+#undef HXE_FIELD
+#undef HXE_ARRAY
 } hxe_env;
 
 /* ---- observation (hexsitl/observation.py), nan/inf replaced by 0 ---------------------------- */
@@ -153,8 +145,6 @@ static void hxe_observe_block(const hxe_env* e, long i0, long i1, double* out)
     for (long j = 0; j < m; ++j)
         hxe_observe_with(e, i0 + j, angles[0][j], angles[1][j], angles[2][j], out + HXE_OBS * (i0 + j));
 }
-
-#define HXE_DIVERGED 1e6 /* = hexsitl.env.core.DIVERGED */
 
 /* ---- episode start (hexsitl/env/starts.py) --------------------------------------------------- */
 static void hxe_start_env(const hxe_env* e, long i)
@@ -244,10 +234,10 @@ static int hxe_finish_env(const hxe_env* e, long i)
     const int64_t target = (passed && !finished) ? (tgt + 1) % G : tgt;
     e->target[i] = target;
 
-    /* diverged: non-finite, or any state entry beyond HXE_DIVERGED (a tumbling explicit-Euler
+    /* diverged: non-finite, or any state entry beyond e->diverged (a tumbling explicit-Euler
      * body can spin up without bound and overflow float32 observations) */
     int finite = !e->invalid[i] && hxe_all_finite(x, e->nx);
-    for (int64_t k = 0; finite && k < e->nx; ++k) finite = fabs(x[k]) < HXE_DIVERGED;
+    for (int64_t k = 0; finite && k < e->nx; ++k) finite = fabs(x[k]) < e->diverged;
     int oob = 0;
     for (int a = 0; a < 3; ++a) oob = oob || x[a] < e->lo[a] || x[a] > e->hi[a];
     const int crash = !finite || oob;
@@ -314,29 +304,37 @@ static long hxe_step_range(const hxe_env* e, const double* actions, long i0, lon
     return ended;
 }
 
+/* one step of a threaded call: the actions and the count of envs that ended */
+typedef struct {
+    const hxe_env* e;
+    const double* actions;
+    atomic_long ended;
+} hxe_step_job;
+
+/* block b (HXE_BLOCK envs) of a threaded step; run by the pool (pool.c) */
+static void HXE(step_block)(const void* arg, long b)
+{
+    hxe_step_job* job = (hxe_step_job*)arg; /* the job lives on the caller's stack, writable */
+    const long n = (long)job->e->n_envs, i0 = b * HXE_BLOCK;
+    const long i1 = i0 + HXE_BLOCK < n ? i0 + HXE_BLOCK : n;
+    const long ended = hxe_step_range(job->e, job->actions, i0, i1);
+    if (ended) atomic_fetch_add(&job->ended, ended);
+}
+
 /* Advance every env by one control step with actions (N, nu) in [-1, 1]; returns how many
    envs ended (their flags in done, their results in out_* and terminal_obs). With threads > 1
-   each thread takes one contiguous share of the envs through the whole step (envs are
-   independent), so a step has one parallel region and no barrier inside it. */
+   the blocks of envs are claimed by the caller and the pool's workers, each block going through
+   the whole step (envs are independent, so the results do not depend on who ran a block). */
 HXE_EXPORT long HXE(step)(const hxe_env* e, const double* actions)
 {
     const long n = (long)e->n_envs;
+    const long blocks = (n + HXE_BLOCK - 1) / HXE_BLOCK;
     const int threads = e->threads > 1 ? (int)e->threads : 1;
-    long ended = 0;
-#ifdef _OPENMP
-    if (threads > 1 && n > HXE_BLOCK) {
-#pragma omp parallel num_threads(threads) reduction(+ : ended)
-        {
-            const long parts = omp_get_num_threads(), part = omp_get_thread_num();
-            const long blocks = (n + HXE_BLOCK - 1) / HXE_BLOCK;
-            const long i0 = blocks * part / parts * HXE_BLOCK;
-            const long i1 = blocks * (part + 1) / parts * HXE_BLOCK;
-            if (i0 < n) ended += hxe_step_range(e, actions, i0, i1 < n ? i1 : n);
-        }
-        return ended;
+    if (threads > 1 && blocks > 1) {
+        hxe_step_job job = {e, actions, 0};
+        HXE(parallel)(HXE(step_block), &job, blocks, threads);
+        return atomic_load(&job.ended);
     }
-#endif
-    (void)threads;
     return hxe_step_range(e, actions, 0, n);
 }
 
@@ -368,13 +366,42 @@ HXE_EXPORT void HXE(euler)(const double* q, double* out, long n)
     }
 }
 
-/* sizeof(hxe_env), the offsets of three fields (for the ctypes mirror to check against) and
-   HXE_BLOCK. */
-HXE_EXPORT void HXE(layout)(int64_t* out)
+/* ---- layout for the ctypes mirror (hexsitl/env/ccore.py) --------------------------------------- */
+
+/* C type of an expression as the mirror names it; "?" for a type env_fields.h has no kind for */
+#define HXE_CTYPE(v) _Generic((v), int64_t: "i64", uint64_t: "u64", double: "f64", \
+    int32_t: "i32", uint32_t: "u32", float: "f32", const double*: "const double*", \
+    double*: "double*", int64_t*: "int64_t*", unsigned char*: "unsigned char*", \
+    void*: "void*", default: "?")
+
+typedef struct {
+    const char* name;
+    const char* type; /* of one element */
+    int64_t offset, size, count; /* bytes, bytes of the whole field, elements */
+} hxe_field_info;
+
+#define HXE_MEMBER(name) (((hxe_env*)0)->name)
+static const hxe_field_info hxe_fields[] = {
+#define HXE_FIELD(kind, name) \
+    {#name, HXE_CTYPE(HXE_MEMBER(name)), offsetof(hxe_env, name), sizeof(HXE_MEMBER(name)), 1},
+#define HXE_ARRAY(kind, name, count) {#name, HXE_CTYPE(HXE_MEMBER(name)[0]), \
+    offsetof(hxe_env, name), sizeof(HXE_MEMBER(name)), sizeof(HXE_MEMBER(name)) / sizeof(HXE_MEMBER(name)[0])},
+#include "env_fields.h"
+#undef HXE_FIELD
+#undef HXE_ARRAY
+};
+
+/* The compiled layout of hxe_env: *out = its fields in declaration order; returns their count. */
+HXE_EXPORT long HXE(fields)(const hxe_field_info** out)
 {
-    out[4] = HXE_BLOCK;
+    *out = hxe_fields;
+    return (long)(sizeof(hxe_fields) / sizeof(hxe_fields[0]));
+}
+
+/* Constants of this file: sizeof(hxe_env), HXE_BLOCK, HXE_OBS. */
+HXE_EXPORT void HXE(constants)(int64_t* out)
+{
     out[0] = (int64_t)sizeof(hxe_env);
-    out[1] = (int64_t)offsetof(hxe_env, seed);
-    out[2] = (int64_t)offsetof(hxe_env, gate_pos);
-    out[3] = (int64_t)offsetof(hxe_env, out_crash);
+    out[1] = HXE_BLOCK;
+    out[2] = HXE_OBS;
 }

@@ -3,7 +3,8 @@
 `CompiledRaceCore` has the interface and the semantics of `hexsitl.env.core.NumpyRaceCore`.
 Each `step` is one call into hexsitl/csrc/env_core.c, which maps actions to commands, runs the
 physics batch generated from the CasADi model (`hexsitl.codegen`, the same library the
-Simulator uses), then, per env in an OpenMP loop, gate passing, laps, reward, termination,
+Simulator steps with: `Simulator.kernel`, its packed parameters included), then, per env (blocks
+of envs shared by the threads of hexsitl/csrc/pool.c), gate passing, laps, reward, termination,
 terminal observation, auto-reset (start states drawn with the counter RNG of
 `hexsitl.env.rng`, as `hexsitl.env.starts` does) and the observation. Python only slices the
 envs that ended. With the same seed and actions the states, rewards, flags and episode results
@@ -18,20 +19,21 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import re
 from functools import lru_cache
-from typing import NamedTuple
 from importlib import resources
+from typing import NamedTuple
 
 import numpy as np
 
 from hexsitl import cbuild
 from hexsitl.env import starts
 from hexsitl.env.config import CrashReason, EnvConfig
+from hexsitl.env import core
 from hexsitl.env.core import StepOut, batch_bodies, body_hover_starts
 from hexsitl.errors import ConfigError, SimulationError
 from hexsitl.models.dynamics import Physics
 from hexsitl.observation import OBS_SIZE, gate_observation
-from hexsitl.simulator import pack_params
 
 if cbuild.find_compiler() is None:
     raise ImportError("the compiled env core needs a C compiler (none found or HEXSITL_NO_COMPILER set)")
@@ -45,26 +47,82 @@ _D3 = ctypes.c_double * 3
 _FLAGS = ("-ffp-contract=off", "-fno-tree-slp-vectorize")
 
 
-class _Env(ctypes.Structure):
-    """ctypes mirror of `hxe_env` in hexsitl/csrc/env_core.c (same order; checked at load)."""
+#: the files of the env library (hexsitl/csrc), compiled as one unit: env_core.c
+_SOURCES = ("env_core.c", "env_math.h", "env_fields.h", "pool.c")
 
-    _fields_ = (
-        [(k, _I64) for k in ("n_envs", "nx", "nu", "n_params", "n_gates", "episode_steps",
-                             "paper", "loop", "randomise", "hover_start", "threads",
-                             "reason_none", "reason_oob", "reason_nonfinite", "reason_timeout",
-                             "reason_finished", "draw_gate", "draw_gate_pick", "draw_pos",
-                             "draw_vel", "draw_att", "draw_rates")]
-        + [("seed", ctypes.c_uint64)]
-        + [(k, _D) for k in ("dt", "crash_reward", "rate_penalty", "random_gate", "start_yaw", "start_offset")]
-        + [(k, _D3) for k in ("start_pos", "lo", "hi", "pos_w", "vel_w", "att_w", "rate_w")]
-        + [(k, _P) for k in ("gate_pos", "gate_yaw", "gate_cos", "gate_sin", "gate_normal",
-                             "gate_half", "gate_next", "params", "hover_quat", "hover_omega",
-                             "physics", "states", "ep_return", "lap_time_sum", "d_prev",
-                             "episode", "target", "t", "gates", "lap_start", "laps",
-                             "commands", "prev_pos", "invalid", "obs", "reward", "terminal_obs",
-                             "out_return", "out_lap_time", "terminated", "truncated", "done",
-                             "out_length", "out_gates", "out_laps", "out_crash")]
-    )
+
+# ---- the struct hxe_env, from its one description (hexsitl/csrc/env_fields.h) ----------------
+class FieldKind(NamedTuple):
+    """A kind of env_fields.h: its ctypes type and the C type the library reports for it."""
+
+    ctype: object
+    c_name: str
+
+
+KINDS = {
+    "I64": FieldKind(ctypes.c_int64, "i64"), "U64": FieldKind(ctypes.c_uint64, "u64"),
+    "F64": FieldKind(ctypes.c_double, "f64"), "CF64P": FieldKind(_P, "const double*"),
+    "F64P": FieldKind(_P, "double*"), "I64P": FieldKind(_P, "int64_t*"),
+    "U8P": FieldKind(_P, "unsigned char*"), "VOIDP": FieldKind(_P, "void*"),
+}
+_ENTRY = re.compile(r"^\s*HXE_(FIELD|ARRAY)\(\s*(\w+)\s*,\s*(\w+)\s*(?:,\s*(\d+)\s*)?\)\s*$")
+
+
+class Field(NamedTuple):
+    """One field of a struct layout: name, C type of one element, offset, size (bytes), count."""
+
+    name: str
+    type: str
+    offset: int
+    size: int
+    count: int
+
+
+def parse_fields(text: str) -> list[tuple[str, str, int]]:
+    """(kind, name, count) of each HXE_FIELD / HXE_ARRAY line of env_fields.h, in order."""
+    entries = []
+    for number, line in enumerate(text.splitlines(), 1):
+        if "HXE_FIELD" not in line and "HXE_ARRAY" not in line or line.lstrip().startswith(("/*", "*")):
+            continue
+        match = _ENTRY.match(line)
+        if match is None or match[2] not in KINDS or (match[1] == "ARRAY") != bool(match[4]):
+            raise SimulationError(f"env_fields.h line {number}: cannot read {line.strip()!r}")
+        entries.append((match[2], match[3], int(match[4] or 1)))
+    return entries
+
+
+def mirror(entries) -> type[ctypes.Structure]:
+    """The ctypes Structure of (kind, name, count) entries."""
+    fields = [(name, KINDS[kind].ctype if count == 1 else KINDS[kind].ctype * count)
+              for kind, name, count in entries]
+    return type("_Env", (ctypes.Structure,), {"_fields_": fields,
+                                             "__doc__": "ctypes mirror of hxe_env (env_fields.h)"})
+
+
+def mirror_layout(struct: type[ctypes.Structure], entries) -> list[Field]:
+    """The layout of a ctypes mirror as Fields (C type names from the entries' kinds)."""
+    return [Field(name, KINDS[kind].c_name, getattr(struct, name).offset,
+                  getattr(struct, name).size, count) for kind, name, count in entries]
+
+
+def layout_mismatches(compiled: list[Field], mirrored: list[Field],
+                      compiled_size: int, mirrored_size: int) -> list[str]:
+    """Differences between the compiled struct and its mirror, field by field (empty: equal)."""
+    problems = [f"field {i}: C {c} != ctypes {m}" for i, (c, m) in enumerate(zip(compiled, mirrored))
+                if c != m]
+    if len(compiled) != len(mirrored):
+        problems.append(f"C has {len(compiled)} fields, ctypes {len(mirrored)}")
+    if compiled_size != mirrored_size:
+        problems.append(f"sizeof: C {compiled_size}, ctypes {mirrored_size}")
+    return problems
+
+
+def _csrc(name: str) -> str:
+    return (resources.files("hexsitl") / "csrc" / name).read_text()
+
+
+_ENTRIES = parse_fields(_csrc("env_fields.h"))
+_Env = mirror(_ENTRIES)
 
 
 class _Library(NamedTuple):
@@ -75,46 +133,58 @@ class _Library(NamedTuple):
     block: int  # envs per block of a step (HXE_BLOCK)
 
 
+class _FieldInfo(ctypes.Structure):
+    _fields_ = [("name", ctypes.c_char_p), ("type", ctypes.c_char_p), ("offset", _I64),
+                ("size", _I64), ("count", _I64)]
+
+
+def compiled_layout(lib, prefix: str) -> tuple[list[Field], dict[str, int]]:
+    """(fields of hxe_env, constants {"size", "block", "obs"}) as the library compiled them."""
+    table = ctypes.POINTER(_FieldInfo)()
+    fields_fn = getattr(lib, prefix + "fields")
+    fields_fn.argtypes, fields_fn.restype = [ctypes.POINTER(ctypes.POINTER(_FieldInfo))], ctypes.c_long
+    count = fields_fn(ctypes.byref(table))
+    fields = [Field(table[i].name.decode(), table[i].type.decode(), table[i].offset, table[i].size,
+                    table[i].count) for i in range(count)]
+    values = (_I64 * 3)()
+    getattr(lib, prefix + "constants")(values)
+    return fields, dict(zip(("size", "block", "obs"), values))
+
+
+def library_files() -> tuple[dict[str, str], str]:
+    """(file name -> text of the env library, its symbol prefix)."""
+    texts = {name: _csrc(name) for name in _SOURCES}
+    digest = hashlib.sha256("\0".join(texts[n] for n in _SOURCES).encode()).hexdigest()[:12]
+    prefix = f"hexsitl_env_{digest}_"
+    texts["env_core.c"] = f"#define HXE_PREFIX {prefix}\n" + texts["env_core.c"]
+    return texts, prefix
+
+
 @lru_cache(maxsize=None)
 def _library() -> _Library:
-    """The env library's functions and block size (built once, cached on disk)."""
-    folder = resources.files("hexsitl") / "csrc"
-    text = (folder / "env_core.c").read_text()
-    include = '#include "env_math.h"'
-    if text.count(include) != 1:
-        raise SimulationError("hexsitl/csrc/env_core.c must include env_math.h exactly once")
-    text = text.replace(include, (folder / "env_math.h").read_text())
-    prefix = f"hexsitl_env_{hashlib.sha256(text.encode()).hexdigest()[:12]}_"
-    source = f"#define HXE_PREFIX {prefix}\n" + text
-    lib = cbuild.load_library(cbuild.build_library(source, "env-core", extra_flags=_FLAGS))
-    layout = (ctypes.c_int64 * 5)()
-    getattr(lib, prefix + "layout")(layout)
-    expected = (ctypes.sizeof(_Env), _Env.seed.offset, _Env.gate_pos.offset, _Env.out_crash.offset)
-    if tuple(layout)[:4] != expected:
-        raise SimulationError(f"env library layout {tuple(layout)} does not match its ctypes "
-                              f"mirror {expected}")
+    """The env library's functions and block size (built once, cached on disk), its struct
+    checked against the ctypes mirror field by field."""
+    files, prefix = library_files()
+    compiler = cbuild.find_compiler()
+    if compiler is None:
+        raise SimulationError(cbuild.no_compiler_reason())
+    lib = cbuild.load_library(cbuild.build("env-core", files, compiler.flags(_FLAGS),
+                                           units=("env_core.c",), compiler=compiler))
+    fields, constants = compiled_layout(lib, prefix)
+    problems = layout_mismatches(fields, mirror_layout(_Env, _ENTRIES), constants["size"],
+                                 ctypes.sizeof(_Env))
+    if constants["obs"] != OBS_SIZE:
+        problems.append(f"HXE_OBS {constants['obs']} != observation.OBS_SIZE {OBS_SIZE}")
+    if problems:
+        raise SimulationError("the env library's struct does not match its ctypes mirror: "
+                              + "; ".join(problems[:4]))
     fns = []
     for name, args, res in (("step", [_P, _P], ctypes.c_long), ("reset", [_P], None),
                             ("observe", [_P, _P], None), ("euler", [_P, _P, ctypes.c_long], None)):
         fn = getattr(lib, prefix + name)
         fn.argtypes, fn.restype = args, res
         fns.append(fn)
-    return _Library(*fns, block=layout[4])
-
-
-@lru_cache(maxsize=None)
-def _physics(config, n_rotors: int) -> tuple[int, int]:
-    """(address, chunk) of the generated physics batch for (PhysicsConfig, n), parameters packed
-    per chunk: the library the Simulator builds and loads (same source, name and flags)."""
-    from hexsitl import codegen
-
-    generated = codegen.step_source(config, n_rotors)
-    lib = cbuild.load_library(cbuild.build_library(
-        generated.source, f"step-{config.physics.value}{n_rotors}"))
-    block = _library().block
-    if block % generated.chunk:
-        raise SimulationError(f"physics chunk {generated.chunk} does not divide the env block {block}")
-    return ctypes.cast(getattr(lib, generated.packed_symbol), _P).value, generated.chunk
+    return _Library(*fns, block=constants["block"])
 
 
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
@@ -145,9 +215,9 @@ def _state_view(name: str):
 
 class CompiledRaceCore:
     """N racing envs stepped in C. Args as NumpyRaceCore: airframes (one or N), track, config,
-    n_envs, seed, threads (OpenMP threads of the C loop), simulator (optional Simulator whose
-    parameter rows are used; they are packed once, so later `set_airframe` calls do not reach
-    this core).
+    n_envs, seed, threads (threads of the C step, hexsitl/csrc/pool.c), simulator (optional
+    compiled Simulator whose kernel and packed parameters the core steps with, so its
+    `set_airframe` reaches the core too).
 
     The arrays of `step`'s StepOut over all envs (obs (N, 16), reward, terminated, truncated) are
     buffers of this core, overwritten by the next step or reset: copy them to keep them. The
@@ -163,7 +233,8 @@ class CompiledRaceCore:
         self.airframes, self.sim = batch_bodies(airframes, n_envs, config, threads, simulator)
         if self.sim.n != n_envs or self.sim.config != config.physics:
             raise ConfigError("the simulator does not match the envs (batch size or physics)")
-        if self.sim.backend != "compiled":
+        kernel = self.sim.kernel
+        if kernel is None:
             raise SimulationError("the compiled env core needs the compiled simulator")
         self.nx, self.n_act = self.sim.nx, self.sim.nu
         self.obs_size = OBS_SIZE
@@ -175,10 +246,11 @@ class CompiledRaceCore:
         self.hover_omega = np.ascontiguousarray(omegas, dtype=float).reshape(n_envs, self.n_act)
         lib = _library()
         self._step_fn, self._reset_fn, self._observe_fn = lib.step, lib.reset, lib.observe
-        address, chunk = _physics(config.physics, self.n_act)
-        self._packed = pack_params(np.ascontiguousarray(self.sim.params), chunk)
+        if lib.block % kernel.chunk:
+            raise SimulationError(f"physics chunk {kernel.chunk} does not divide the env block {lib.block}")
+        self._packed = kernel.packed  # the Simulator's array: it stays alive with self.sim
         self._allocate()
-        self._env = self._describe(address)
+        self._env = self._describe(kernel.address)
         self._env_ref = ctypes.addressof(self._env)
         self.seed = int(seed)
         self.reset(seed)
@@ -237,6 +309,7 @@ class CompiledRaceCore:
                    draw_pos=starts.D_POS, draw_vel=starts.D_VEL, draw_att=starts.D_ATT,
                    draw_rates=starts.D_RATES,
                    dt=self.dt, crash_reward=cfg.crash_reward, rate_penalty=cfg.rate_penalty,
+                   diverged=core.DIVERGED,
                    random_gate=s.random_gate, start_yaw=float(tr.start_yaw),
                    start_offset=float(s.gate_offset),
                    start_pos=_D3(*map(float, tr.start_position)),
