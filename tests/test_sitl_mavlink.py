@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import random
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -57,7 +58,8 @@ def test_pymavlink_flow(tmp_path):
         assert gcs.command(511, 30, 100000) == 0  # SET_MESSAGE_INTERVAL ATTITUDE 10 Hz
 
         params = gcs.params()
-        assert params["TKO_ALT"] == pytest.approx(2.5) and "SIM_SPEED" in params and len(params) >= 10
+        assert params["MIS_TAKEOFF_ALT"] == pytest.approx(2.5) and "HX_SIM_SPEED" in params and len(params) >= 10
+        assert struct.pack("<f", params["HX_MIS_LOOP"]) == struct.pack("<i", 0)  # INT32, bytewise
         assert gcs.param_set("RTL_RETURN_ALT", 4.0) == pytest.approx(4.0)
         assert gcs.param_set("RTL_RETURN_ALT", -50.0) == pytest.approx(4.0)  # refused, value unchanged
 
@@ -76,8 +78,9 @@ def test_pymavlink_flow(tmp_path):
         while len(gcs.reached) < 4 and time.monotonic() < end:
             gcs.recv("MISSION_ITEM_REACHED", 2.0)
         assert gcs.reached[:4] == [0, 1, 2, 3]
-        cur = gcs.recv("MISSION_CURRENT", 3.0)
-        assert cur is not None and cur.total == 4
+        cur = gcs.recv("MISSION_CURRENT", 3.0, lambda c: c.mission_state == 5)  # MISSION_STATE_COMPLETE
+        assert cur is not None and cur.total == 4 and cur.seq == 3  # flown once: the last item reached
+        assert gcs.wait_mode(HOLD, armed=True) is not None  # HX_MIS_END = 0: hold, as PX4
 
         assert gcs.set_mode(HOLD) == 0
         assert gcs.wait_mode(HOLD, armed=True) is not None
@@ -196,7 +199,7 @@ def test_fuzz_flood_then_flies():
         hb = gcs.recv("HEARTBEAT", 3, lambda h: h.get_srcSystem() == 1)
         assert hb is not None and not hb.base_mode & 128  # nothing armed it
 
-        assert gcs.param_set("SIM_SPEED", 0.0) == 0.0  # fast mode for the flight
+        assert gcs.param_set("HX_SIM_SPEED", 0.0) == 0.0  # fast mode for the flight
         assert gcs.upload(track_items(load_track("circle"), Home())) == 0
         assert takeoff(gcs, 2.0) == pytest.approx(2.0, abs=0.2)
         assert gcs.set_mode(MISSION) == 0
@@ -219,9 +222,10 @@ def test_signing_rejects_unsigned_accepts_signed(tmp_path):
         assert hb.get_msgbuf()[2] & 1  # ... and is signed
         plain.m.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
         assert plain.recv("COMMAND_ACK", 1.5) is None  # unsigned arm: ignored
-        plain.m.mav.param_set_send(1, 1, b"TKO_ALT", 7.0, 9)
-        plain.m.mav.param_request_read_send(1, 1, b"TKO_ALT", -1)  # reads stay allowed
-        assert plain.recv("PARAM_VALUE", 3, lambda p: p.param_id == "TKO_ALT").param_value == pytest.approx(2.5)
+        plain.m.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 7.0, 9)
+        plain.m.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)  # reads stay allowed
+        reply = plain.recv("PARAM_VALUE", 3, lambda p: p.param_id == "MIS_TAKEOFF_ALT")
+        assert reply.param_value == pytest.approx(2.5)
         hb = plain.recv("HEARTBEAT", 3, lambda h: h.get_srcSystem() == 1)
         assert not hb.base_mode & 128
         plain.close()

@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
 from sitl_gcs import Gcs, free_port, run_sitl, stop  # noqa: E402
 
 from hexsitl.sitl.geo import Home  # noqa: E402
+from hexsitl.sitl.params import PARAMS  # noqa: E402
 from hexsitl.tracks import load_track  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -91,15 +92,16 @@ def test_mavproxy_flow(tmp_path):
             assert (hb.type, hb.autopilot) == (13, 0)
             mp.wait_for("Detected vehicle 1:1", 20)
             mp.send("param fetch")
-            mp.wait_for("Received 11 parameters", 20)
-            mp.send("param show TKO_ALT")
-            assert mp.wait_for("TKO_ALT ").split()[-1] == "2.5"
+            mp.wait_for(f"Received {len(PARAMS)} parameters", 20)
+            mp.send("param show MIS_TAKEOFF_ALT")
+            assert mp.wait_for("MIS_TAKEOFF_ALT ").split()[-1] == "2.5"
             mp.send(f"wp load {wp}")
             mp.wait_for("MISSION_ACK: TYPE_MISSION: ACCEPTED")
             mp.send("arm throttle")
             mp.wait_for("ARMED")
             mp.send("takeoff 2")
             mp.wait_for("NAV_TAKEOFF: ACCEPTED")
+            assert observer.wait_mode(2, armed=True, timeout=20) is not None  # Takeoff (not an older Hold)
             assert observer.wait_mode(3, armed=True, timeout=20) is not None  # takeoff done: Hold
             time.sleep(0.3)
             pos = observer.recv("GLOBAL_POSITION_INT", 5)

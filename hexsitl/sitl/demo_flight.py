@@ -161,6 +161,20 @@ class _GroundStation:
                 return
         raise SitlError(f"no COMMAND_ACK of {what} after {ACK_TRIES} tries")
 
+    def set_param(self, name: str, value) -> None:
+        """PARAM_SET in the parameter's own type (INT32 bytewise), retried until PARAM_VALUE echoes it."""
+        from hexsitl.sitl.params import decode_wire, encode_wire, param_table
+
+        d = param_table()[name]
+        for _ in range(ACK_TRIES):
+            self.mav.param_set_send(SYSTEM_ID, COMPONENT_ID, name.encode("ascii"), encode_wire(d, value), int(d.type))
+            echo = self.wait(f"the PARAM_VALUE of {name}", "PARAM_VALUE", lambda p: p.param_id == name, ACK_WAIT)
+            if echo is not None:
+                if decode_wire(echo.param_type, echo.param_value) != d.cast(value):
+                    raise SitlError(f"the vehicle refused {name} = {value}")
+                return
+        raise SitlError(f"no PARAM_VALUE of {name} after {ACK_TRIES} tries")
+
     def set_mode(self, mode: FlightMode) -> None:
         main, sub = mode.value
         self.command(f"mode {mode.label}", CMD_SET_MODE, MODE_FLAG_CUSTOM, main, sub)
@@ -233,7 +247,7 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
     Args:
         policy_path: ONNX policy (`hexsitl export onnx`); its metadata gives the body and physics.
         track: Track, track name or file; None = the track in the policy's metadata.
-        gates: MISSION_ITEM_REACHED messages to wait for (>= 1; uploaded missions loop).
+        gates: MISSION_ITEM_REACHED messages to wait for (>= 1; the demo sets HX_MIS_LOOP = 1).
         takeoff_alt: m above home to take off to. timeout_s: wall-clock limit of the whole flight.
         speed: the vehicle's real-time factor, or "max" (lockstep, as fast as possible).
         home: the vehicle's home (default `Home()`), passed as --home.
@@ -297,8 +311,9 @@ def _fly(gs: _GroundStation, items, route, home: Home, gates: int, takeoff_alt: 
                            "compid": hb.get_srcComponent()}
     gs.events.append(f"heartbeat: system {hb.get_srcSystem()} component {hb.get_srcComponent()} "
                      f"type {hb.type} autopilot {hb.autopilot}")
+    gs.set_param("HX_MIS_LOOP", 1)  # a race: the gates repeat until enough are flown
     gs.upload(items)
-    gs.events.append(f"mission uploaded: {len(items)} gates of {route.name!r}")
+    gs.events.append(f"mission uploaded: {len(items)} gates of {route.name!r} (looping)")
 
     gs.command("arming", CMD_ARM, 1)
     gs.events.append("armed")
