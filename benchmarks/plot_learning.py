@@ -30,9 +30,25 @@ def plot_file(path: Path, out_dir: Path, dpi: int = 100) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = json.loads(path.read_text())
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = out_dir / f"{path.stem}.png"
+    fig = learning_figure(json.loads(path.read_text()))
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
+
+
+def learning_figure(data: dict):
+    """The figure of one bench_learning JSON document (a pyplot figure; close it after saving).
+
+    The public code's curve is drawn on the env-steps panel only: its wall-clock times were
+    measured on another machine and lie outside this panel's range (and would not compare).
+    """
+    import matplotlib.pyplot as plt
+
     fig, (ax_t, ax_s) = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
-    for run in data["runs"]:
+    runs = data["runs"]
+    for run in runs:
         cps = run["checkpoints"]
         t = [0.0] + [c[0] for c in cps]
         s = [0.0] + [c[1] / 1e6 for c in cps]
@@ -41,28 +57,31 @@ def plot_file(path: Path, out_dir: Path, dpi: int = 100) -> Path:
         ax_s.plot(s, g, marker="o", ms=3)
     ref = PUBLIC_CODE.get(data["track"]) if data.get("physics") == "paper" and data.get("model") == "hexacopter" else None
     if ref:
-        ax_t.plot([r[1] for r in ref], [r[2] for r in ref], "k--", marker="s", ms=3,
+        ax_s.plot([r[0] / 1e6 for r in ref], [r[2] for r in ref], "k--", marker="s", ms=3,
                   label="public code (docs/conventions.md)")
-        ax_s.plot([r[0] / 1e6 for r in ref], [r[2] for r in ref], "k--", marker="s", ms=3)
-        ax_t.set_xlim(0, max(max(c[0] for r in data["runs"] for c in r["checkpoints"]) * 1.05, 60))
     if data.get("target"):
-        for ax in (ax_t, ax_s):
-            ax.axhline(data["target"], color="grey", lw=0.8, ls=":")
+        ax_t.axhline(data["target"], color="grey", lw=0.8, ls=":", label=f"target {data['target']} gates")
+        ax_s.axhline(data["target"], color="grey", lw=0.8, ls=":")
     ax_t.set_xlabel("training wall-clock [s]")
     ax_s.set_xlabel("env steps [millions]")
     ax_t.set_ylabel("gates in the 12 s evaluation")
+    ax_t.set_xlim(left=0)
+    ax_s.set_xlim(left=0)
+    ax_t.set_ylim(bottom=-1)  # gates are never negative; -1 keeps the points at 0 visible
     threads = data.get("threads")
+    n = len(runs)
+    reached = sum(any(c[2] >= data["target"] for c in r["checkpoints"]) for r in runs) if data.get("target") else None
+    result = (f": {reached} of {n} seeds reach {data['target']} gates" if reached is not None
+              else f": {n} seed{'s' * (n != 1)}")
     fig.suptitle(f"{Path(str(data['model'])).stem}, {data['track']}, {data['physics']} physics"
-                 + (f", {threads} thread(s)" if threads else ""))
+                 + (f", {threads} thread{'s' * (threads != 1)}" if threads else "") + result)
     ax_t.legend(fontsize=7, loc="upper left")
+    if ref:
+        ax_s.legend(fontsize=7, loc="lower right")
     for ax in (ax_t, ax_s):
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    out = out_dir / f"{path.stem}.png"
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    return out
+    return fig
 
 
 def main(argv=None):
