@@ -77,7 +77,7 @@ def learning_figure(data: dict):
                  + (f", {threads} thread{'s' * (threads != 1)}" if threads else "") + result)
     ax_t.legend(fontsize=7, loc="upper left")
     if ref:
-        ax_s.legend(fontsize=7, loc="lower right")
+        ax_s.legend(fontsize=7, loc="upper left")
     for ax in (ax_t, ax_s):
         ax.grid(alpha=0.3)
     fig.tight_layout()
