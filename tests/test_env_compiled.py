@@ -247,3 +247,25 @@ def test_euler_angles_within_a_few_ulp():
     assert np.all((ulp <= 4) | (np.abs(got - ref) < 1e-15))
     assert np.array_equal(got[-9:], ref[-9:])  # exact where the angle is exactly representable
     assert np.array_equal(np.signbit(got[-2]), np.signbit(ref[-2]))
+
+
+def test_core_steps_with_the_simulators_kernel_and_parameters(bodies):
+    """No second build or load of the physics library: the core takes the Simulator's kernel
+    and its packed parameters, so a body replaced in the simulator is replaced in the core."""
+    from hexsitl import cbuild
+    from hexsitl.simulator import Simulator
+
+    config = EnvConfig(physics="paper")
+    sim = Simulator([bodies[0]] * 9, config.physics)
+    ccore._library()  # the env library itself, loaded once per process
+    cbuild.STATS.reset()
+    core = CompiledRaceCore([bodies[0]] * 9, Track.load("circle"), config, n_envs=9, simulator=sim)
+    assert (cbuild.STATS.compiled, cbuild.STATS.disk_hits, cbuild.STATS.loaded) == (0, 0, 0)
+    assert core._packed is sim.kernel.packed and core._env.physics == sim.kernel.address
+    same = CompiledRaceCore([bodies[0]] * 8 + [bodies[1]], Track.load("circle"), config, n_envs=9)
+    sim.set_airframe(8, bodies[1])
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        act = rng.uniform(-1, 1, (9, 6))
+        a, b = core.step(act), same.step(act)
+        assert np.array_equal(a.obs, b.obs) and np.array_equal(a.reward, b.reward)
