@@ -1,0 +1,167 @@
+"""`hexsitl sitl` driven by MAVSDK-Python 4.x, as a PX4 user's app would drive PX4 SITL.
+
+Discovery, health, typed parameters (int and float get/set, every integer parameter the vehicle
+lists, type errors, an unknown name), mission upload/download equality, and the flow of
+examples/mavsdk_mission.py at --speed max: a 4-waypoint mission around home that is not the
+policy's track flown to 4/4 and finished, RTL, landed, disarmed. Then an undertrained policy:
+refused at arming in policy mode (HX_PILOT = 1) with a reason, and the same mission flown by
+the model-based pilot in auto mode.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("pymavlink")
+pytest.importorskip("mavsdk.asyncio")
+
+from hexsitl.sitl.params import PARAMS, ParamType  # noqa: E402
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[1]
+POLICY = ROOT / "tests" / "fixtures" / "sitl_policy.onnx"
+UNDERTRAINED = ROOT / "tests" / "fixtures" / "sitl_policy_undertrained.onnx"
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("mavsdk_mission", ROOT / "examples" / "mavsdk_mission.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+mm = _example()
+
+
+async def _session(policy, body, extra=()):
+    """Start the vehicle at --speed max, connect MAVSDK, run `body(system)`, stop; (result, stderr)."""
+    port = mm.free_port()
+    proc = mm.start_vehicle(policy, port, "max", extra)
+    mavsdk = None
+    try:
+        mavsdk, system = await mm.connect(port)
+        result = await asyncio.wait_for(body(system), 240)
+    finally:
+        if mavsdk is not None:
+            mavsdk.destroy()
+        err = mm.stop_vehicle(proc)
+    return result, err
+
+
+def test_mavsdk_typed_params():
+    from mavsdk.asyncio.plugins.param import ParamAsync, ParamError, ParamResult
+
+    async def body(system):
+        param = ParamAsync(system)
+        seen = {}
+        all_params = await param.get_all_params()
+        seen["ints"] = {p.name: p.value for p in all_params.int_params}
+        seen["floats"] = {p.name: p.value for p in all_params.float_params}
+        seen["get_int"] = {name: await param.get_param_int(name) for name in seen["ints"]}
+        seen["takeoff"] = await param.get_param_float("MIS_TAKEOFF_ALT")
+        await param.set_param_float("MPC_XY_CRUISE", 3.0)
+        seen["cruise"] = await param.get_param_float("MPC_XY_CRUISE")
+        await param.set_param_int("HX_MIS_END", 2)
+        seen["end"] = await param.get_param_int("HX_MIS_END")
+        errors = {}
+        for what, call in (("int of a float", lambda: param.get_param_int("MPC_XY_CRUISE")),
+                           ("float of an int", lambda: param.get_param_float("HX_PILOT")),
+                           ("set int of a float", lambda: param.set_param_int("MPC_XY_CRUISE", 1)),
+                           ("unknown", lambda: param.get_param_float("HX_NO_SUCH"))):
+            try:
+                await call()
+                errors[what] = None
+            except ParamError as exc:
+                errors[what] = exc.result
+        seen["errors"] = errors
+        seen["cruise_after"] = await param.get_param_float("MPC_XY_CRUISE")
+        return seen
+
+    seen, err = asyncio.run(_session(POLICY, body))
+    ints = {p.name: p.default for p in PARAMS if p.type is ParamType.INT32}
+    floats = {p.name: p.default for p in PARAMS if p.type is ParamType.REAL32} | {"HX_SIM_SPEED": 0.0}  # --speed max
+    assert seen["ints"] == ints and set(seen["floats"]) == set(floats)
+    assert seen["get_int"] == ints  # get_param_int works for every integer parameter listed
+    assert all(seen["floats"][k] == pytest.approx(v) for k, v in floats.items())
+    assert seen["takeoff"] == pytest.approx(2.5) and seen["cruise"] == pytest.approx(3.0) and seen["end"] == 2
+    assert seen["errors"]["int of a float"] == ParamResult.WRONG_TYPE
+    assert seen["errors"]["float of an int"] == ParamResult.WRONG_TYPE
+    assert seen["errors"]["set int of a float"] is not None and seen["cruise_after"] == pytest.approx(3.0)
+    assert seen["errors"]["unknown"] in (ParamResult.DOES_NOT_EXIST, ParamResult.TIMEOUT)
+    assert "handler errors 0" in err
+
+
+def _check_flow(result, items):
+    sent = [(i.latitude_deg, i.longitude_deg, i.relative_altitude_m) for i in items]
+    got = [(i.latitude_deg, i.longitude_deg, i.relative_altitude_m) for i in result["downloaded"]]
+    assert len(got) == len(sent)
+    for (a, b, c), (x, y, z) in zip(sent, got):  # as sent, to the 1e-7 degree of MISSION_ITEM_INT
+        assert abs(a - x) <= 1.5e-7 and abs(b - y) <= 1.5e-7 and z == pytest.approx(c, abs=1e-4)
+    assert result["downloaded"][0].acceptance_radius_m == pytest.approx(1.0)
+    assert result["progress"][-1] == (4, 4) and result["finished"] is True
+    currents = [c for c, _ in result["progress"]]
+    assert currents == sorted(currents) and set(currents) >= {1, 2, 3, 4}
+    assert result["armed_after"] is False
+
+
+def _pilots(log: Path) -> set:
+    return {rec["pilot"] for rec in map(json.loads, log.read_text().splitlines()) if rec.get("pilot")}
+
+
+def test_mavsdk_mission_not_the_track_rtl_land_disarm(tmp_path):
+    items = mm.square_items()
+    log = tmp_path / "flight.jsonl"
+    result, err = asyncio.run(_session(POLICY, lambda system: mm.fly(system, items), ["--log", str(log)]))
+    _check_flow(result, items)
+    assert "handler errors 0" in err
+    assert _pilots(log) == {"model-based"}  # the square's legs are longer than the policy's gate spacing
+    events = [rec["event"] for rec in map(json.loads, log.read_text().splitlines()) if "event" in rec]
+    assert any(e.startswith("leg 0: model-based") for e in events)
+    assert any(e == "mission complete: hold" for e in events)
+    assert any(e.startswith("mode RTL") for e in events) and events[-1].startswith("mode Hold armed False")
+
+
+def test_mavsdk_undertrained_policy_refused_then_flown_model_based(tmp_path):
+    from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
+    from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    items = mm.square_items()
+    log = tmp_path / "flight.jsonl"
+
+    async def body(system):
+        param, action, telemetry = ParamAsync(system), ActionAsync(system), TelemetryAsync(system)
+        texts = []
+
+        async def listen():
+            async for st in telemetry.subscribe_status_text():
+                texts.append(st.text)
+        listener = asyncio.ensure_future(listen())
+        await param.set_param_int("HX_PILOT", 1)  # the policy flies, whatever the mission
+        refused = None
+        try:
+            await action.arm()
+        except ActionError as exc:
+            refused = exc.result
+        armed = await telemetry.armed()
+        await param.set_param_int("HX_PILOT", 0)  # auto
+        flow = await mm.fly(system, items)
+        listener.cancel()
+        return refused, armed, texts, flow
+
+    (refused, armed, texts, flow), err = asyncio.run(_session(UNDERTRAINED, body, ["--log", str(log)]))
+    assert refused is not None and refused.name in ("COMMAND_DENIED", "FAILED") and armed is False
+    assert any(t.startswith("arming refused, preflight: ") for t in texts), texts
+    assert any(t.startswith("preflight: ") and t.endswith("model-based flies") for t in texts), texts
+    _check_flow(flow, items)
+    assert _pilots(log) == {"model-based"}
+    assert "handler errors 0" in err
+    assert math.isfinite(flow["times"]["disarmed"])
