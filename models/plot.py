@@ -118,6 +118,7 @@ def _draw_view(ax, airframe: Airframe, view, title: str) -> None:
                                  linewidth=0.8, zorder=proj.zorder(corners.mean(0), 2.0)))
 
     ts = np.linspace(0.0, 2.0 * np.pi, 73)
+    arrows = []
     for i, (r, d, s) in enumerate(zip(airframe.motor_positions, airframe.motor_axes, airframe.spin)):
         colour = SPIN_COLOURS[float(s)]
         # arm: rod from the core centre to the motor
@@ -146,10 +147,11 @@ def _draw_view(ax, airframe: Airframe, view, title: str) -> None:
             _arrow(ax, start2, tip2, _THRUST_COLOUR, z_arrow, width=1.8)
         else:
             _line_of_sight(ax, start2, d @ proj.towards > 0, _THRUST_COLOUR, 11, z_arrow)
-        # label: index and spin, just outside the disc, away from the core
-        outward = proj(r) / max(np.linalg.norm(proj(r)), 1e-9)
-        label_at = proj(r) + outward * 1.45 * radius
-        ax.text(*label_at, f"{i} {'cw' if s > 0 else 'ccw'}", color=colour, fontsize=8,
+        arrows.append((start2, tip2))
+
+    # labels: index and spin, just outside each disc, where nothing else is drawn
+    for i, (at, s) in enumerate(zip(_rotor_label_positions(proj, airframe, radius, arrows), airframe.spin)):
+        ax.text(*at, f"{i} {'cw' if s > 0 else 'ccw'}", color=SPIN_COLOURS[float(s)], fontsize=8,
                 ha="center", va="center", fontweight="bold", zorder=50)
 
     for i, j in airframe.collisions:
@@ -172,6 +174,40 @@ def _draw_view(ax, airframe: Airframe, view, title: str) -> None:
         ax.grid(True, linewidth=0.3, alpha=0.5)
     else:
         ax.set_axis_off()
+
+
+def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points (P, 2) to the segment a-b (2,)."""
+    ab = b - a
+    t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+
+
+def _rotor_label_positions(proj, airframe: Airframe, radius: float, arrows) -> list[np.ndarray]:
+    """Screen position (2,) of each rotor's label: 1.45 R from its motor, in the one of 24 directions
+    farthest from the other discs, the arms, the thrust arrows and the labels placed before it,
+    preferring the direction away from the core when several are clear."""
+    centres = proj(airframe.motor_positions)  # (N, 2)
+    arms = [(np.zeros(2), c) for c in centres]
+    angles = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    placed: list[np.ndarray] = []
+    for i, c in enumerate(centres):
+        candidates = c + 1.45 * radius * directions
+        clear = np.full(len(candidates), np.inf)
+        for dx in (-0.7 * radius, 0.0, 0.7 * radius):  # the label's left end, middle and right end
+            points = candidates + np.array([dx, 0.0])
+            for j, other in enumerate(centres):
+                if j != i:  # outside the other disc (its radius) is clear
+                    clear = np.minimum(clear, np.linalg.norm(points - other, axis=1) - radius)
+            for a, b in arms + list(arrows):
+                clear = np.minimum(clear, _segment_distance(points, a, b))
+        for q in placed:  # a label is about 2 R wide
+            clear = np.minimum(clear, np.linalg.norm(candidates - q, axis=1) - 1.2 * radius)
+        outward = c / np.linalg.norm(c) if np.linalg.norm(c) > 1e-9 else np.array([0.0, 1.0])
+        score = np.minimum(clear, 0.6 * radius) + 0.05 * radius * (directions @ outward)
+        placed.append(candidates[int(np.argmax(score))])
+    return placed
 
 
 def _fit_limits(ax, airframe, proj, radius, arrow_len) -> float:
@@ -210,9 +246,11 @@ def _body_triad(ax, proj, cell: float) -> None:
         ax.text(*(origin + 1.12 * tip), label, fontsize=7, ha=ha, va=va, zorder=70)
 
 
-def _legend(fig) -> None:
+def _legend(fig, airframe: Airframe) -> None:
+    """The figure's legend; the line-of-sight symbol is explained only when a view uses it."""
     from matplotlib.lines import Line2D
 
+    along = [min(np.linalg.norm(_Projector(v)(d)) for d in airframe.motor_axes) < 0.25 for v in (TOP_VIEW, ISO_VIEW)]
     handles = [
         Line2D([], [], color=SPIN_COLOURS[1.0], linewidth=6, alpha=0.5, label="rotor, clockwise (cw)"),
         Line2D([], [], color=SPIN_COLOURS[-1.0], linewidth=6, alpha=0.5, label="rotor, counter-clockwise (ccw)"),
@@ -220,7 +258,11 @@ def _legend(fig) -> None:
         Line2D([], [], color="black", marker="o", markerfacecolor="white", linestyle="none", label="CG"),
         Line2D([], [], color=_ARM_COLOUR, linewidth=2.5, label="arm"),
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
+    if any(along):
+        handles.insert(3, Line2D([], [], color=_THRUST_COLOUR, marker="o", markerfacecolor="white",
+                                 markeredgewidth=1.8, linestyle="none",
+                                 label="thrust axis along the line of sight (dot: towards you, cross: away)"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
 
 
 def draw_airframe(airframe: Airframe, axes=None):
@@ -239,7 +281,7 @@ def draw_airframe(airframe: Airframe, axes=None):
         axes = tuple(fig.subplots(1, 2))
         # fixed margins (not a layout engine): equal-aspect views, room for a two-line title and the legend
         fig.subplots_adjust(left=0.06, right=0.99, bottom=0.13, top=0.87, wspace=0.12)
-        _legend(fig)
+        _legend(fig, airframe)
     if not isinstance(axes, (tuple, list, np.ndarray)):
         _draw_view(axes, airframe, TOP_VIEW, "top view (from above)")
         return axes
@@ -251,7 +293,7 @@ def draw_airframe(airframe: Airframe, axes=None):
 
 def describe(airframe: Airframe) -> str:
     """One-line caption: name, rotors, propeller, mass and CG (body frame, mm)."""
-    cg = ", ".join(f"{1000 * c:+.1f}" for c in airframe.cg)
+    cg = ", ".join(f"{round(1000 * c, 1) + 0.0:+.1f}" for c in airframe.cg)  # + 0.0: no "-0.0"
     text = (f"{airframe.name}: {airframe.n_rotors} rotors, {airframe.propeller.name} propellers, "
             f"mass {airframe.mass:.4f} kg, CG ({cg}) mm")
     if airframe.collisions:

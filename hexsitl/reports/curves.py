@@ -41,9 +41,14 @@ class CurveGroup:
     Attributes:
         label: "best body" or "baseline".
         curves: the trainings' curves.
-        grid: (M,) env steps spanning the overlap of the curves (all of them if they do not
-            overlap); values: (C, M) smoothed rewards interpolated onto it (NaN outside a curve).
-        band: t_band(values): mean and 95 % band over the trainings.
+        grid: (M,) env steps spanning the overlap of the full-length curves (all of them if
+            they do not overlap); values: (C, M) smoothed rewards interpolated onto it (NaN
+            outside a curve, and the whole row NaN for a short curve).
+        band: t_band(values): mean and 95 % band over the full-length trainings.
+        short: keys of the curves left out of the grid, values and band because they end
+            before 90 % of the longest curve's last step (e.g. a warm-started offspring's short
+            training beside cold retrainings at the full budget): a mean over the overlap of
+            such curves would be a mean of different budgets over the shortest one's span.
     """
 
     label: str
@@ -51,6 +56,7 @@ class CurveGroup:
     grid: np.ndarray
     values: np.ndarray
     band: Band
+    short: tuple[str, ...] = ()
 
 
 def make_curve(key: str, rewards, steps, window: int) -> Curve:
@@ -61,18 +67,31 @@ def make_curve(key: str, rewards, steps, window: int) -> Curve:
     return Curve(key, s, r, smooth(r, w), w)
 
 
+#: a curve ending before this fraction of the group's longest curve is left out of its mean and band
+SHORT_FRACTION = 0.9
+
+
 def curve_group(label: str, curves, points: int = 200) -> CurveGroup:
-    """Interpolate curves onto a shared grid of `points` env steps and band them."""
+    """Interpolate the full-length curves onto a shared grid of `points` env steps and band them.
+
+    Curves ending before SHORT_FRACTION of the longest one's last step keep their place in
+    `curves` but get NaN rows and are named in `short`.
+    """
     curves = tuple(c for c in curves if c.steps.size)
     if not curves:
         return CurveGroup(label, (), np.zeros(0), np.zeros((0, 0)), t_band(np.zeros((0, 0))))
-    lo = max(c.steps[0] for c in curves)
-    hi = min(c.steps[-1] for c in curves)
+    longest = max(float(c.steps[-1]) for c in curves)
+    full = [c.steps[-1] >= SHORT_FRACTION * longest for c in curves]
+    kept = [c for c, f in zip(curves, full) if f]
+    lo = max(c.steps[0] for c in kept)
+    hi = min(c.steps[-1] for c in kept)
     if hi < lo:
-        lo, hi = min(c.steps[0] for c in curves), max(c.steps[-1] for c in curves)
+        lo, hi = min(c.steps[0] for c in kept), max(c.steps[-1] for c in kept)
     grid = np.linspace(lo, hi, points) if hi > lo else np.array([lo])
-    values = np.array([np.interp(grid, c.steps, c.smoothed, left=np.nan, right=np.nan) for c in curves])
-    return CurveGroup(label, curves, grid, values, t_band(values))
+    values = np.array([np.interp(grid, c.steps, c.smoothed, left=np.nan, right=np.nan) if f
+                       else np.full(grid.size, np.nan) for c, f in zip(curves, full)])
+    return CurveGroup(label, curves, grid, values, t_band(values),
+                      tuple(c.key for c, f in zip(curves, full) if not f))
 
 
 @dataclass(frozen=True)
@@ -82,6 +101,8 @@ class RewardCurves:
     run: str
     best: CurveGroup
     baseline: CurveGroup
+    #: the smoothing window asked for (episodes), before each curve's cap (`curve_window`)
+    window: int | None = None
 
 
 def reward_curves(run, window: int | None = None, points: int = 200) -> RewardCurves | None:
@@ -103,7 +124,7 @@ def reward_curves(run, window: int | None = None, points: int = 200) -> RewardCu
                  if t.kind in (TaskKind.BASELINE.value, TaskKind.FRESH_BASELINE.value)]
     return RewardCurves(run.name, curve_group("best body", curves(best_keys), points),
                         curve_group(f"baseline ({run.baseline.get('name', 'baseline')})",
-                                    curves(base_keys), points))
+                                    curves(base_keys), points), int(window))
 
 
 __all__ = ["Curve", "CurveGroup", "RewardCurves", "curve_group", "curve_window", "make_curve", "reward_curves"]
