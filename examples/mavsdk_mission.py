@@ -168,9 +168,8 @@ def main() -> None:
     last = result["progress"][-1]
     print(f"mission progress {last[0]}/{last[1]}, finished {result['finished']}, "
           f"disarmed {not result['armed_after']}")
-    pilots = [line for line in result["sitl_stderr"].splitlines() if "pilot" in line]
-    if pilots:
-        print(pilots[-1])
+    flown = {name for name in ("(policy)", "(model-based)") if name in result["sitl_stderr"]}
+    print("pilots seen in the vehicle's status line:", ", ".join(sorted(flown)) or "none")
 
 
 if __name__ == "__main__":

@@ -36,6 +36,12 @@ class GateTracker:
         self.passed = 0
         self._prev = None
 
+    def resync(self, position) -> None:
+        """Follow on from `position` (3,) without counting a pass: after a gap in the positions
+        fed (the body moved while the tracker was not watching), the next update compares with
+        where the body is now, as the env's next step compares with its present state."""
+        self._prev = None if self.done else self.signed_distance(np.asarray(position, dtype=float))
+
     @property
     def done(self) -> bool:
         return self.target >= self.track.n_gates

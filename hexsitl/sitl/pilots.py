@@ -10,8 +10,9 @@ The `HX_PILOT` parameter picks the rule (`PilotMode`):
   there is inside its training envelope (`Envelope`, from its training track): the distances
   from gate k-1 to gate k and from gate k to gate k+1 are at most the track's longest gate
   spacing (+10 %), the turn between gate k-1's and gate k's heading at most the track's largest
-  (+15 deg), gate k's height within the track's heights (+-0.5 m) and its size at least the
-  track's smallest. A policy without a track in its metadata, or one that failed its preflight
+  (+15 deg), gate k's height within the track's heights (+-0.5 m), its size at least the
+  track's smallest, and, for a policy trained on a looping track, there is a gate after it (the
+  last gate of a mission flown once is model-based: its observation has no next gate). A policy without a track in its metadata, or one that failed its preflight
   check, flies nothing in AUTO.
 
 A leg plan is a tuple of `Pilot`, one per gate, made once per mission (and when the
@@ -73,6 +74,7 @@ class Envelope:
     min_height: float  # m above home (-z)
     max_height: float
     min_size: float
+    loops: bool  # the training track loops: every observation it saw had a next gate
 
     @classmethod
     def of(cls, track) -> "Envelope":
@@ -80,7 +82,7 @@ class Envelope:
         return cls(max_spacing=float(_spacings(track).max()) * SPACING_MARGIN,
                    max_turn=float(_turns(track).max()) + TURN_MARGIN,
                    min_height=float(h.min()) - HEIGHT_MARGIN, max_height=float(h.max()) + HEIGHT_MARGIN,
-                   min_size=float(track.gate_sizes.min()))
+                   min_size=float(track.gate_sizes.min()), loops=bool(track.loop))
 
     def outside(self, track, k: int) -> str | None:
         """Why the leg towards gate k of `track` is outside the envelope, or None."""
@@ -96,6 +98,8 @@ class Envelope:
         height = -float(track.gate_positions[k, 2])
         if not self.min_height <= height <= self.max_height:
             return f"gate {k} at {height:.1f} m, not {self.min_height:.1f}-{self.max_height:.1f}"
+        if self.loops and not track.loop and k == n - 1:
+            return "last gate: no next gate (trained on a loop)"
         if track.gate_sizes[k] < self.min_size:
             return f"gate {k} {track.gate_sizes[k]:.1f} m wide < {self.min_size:.1f}"
         return None

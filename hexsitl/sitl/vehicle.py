@@ -404,7 +404,7 @@ class Vehicle:
     def _enter_mission_flight(self) -> None:
         """Start the leg towards the target gate with its pilot."""
         self._ensure_plan()
-        self.tracker.update(self.kin[0])
+        self.tracker.resync(self.kin[0])  # the tracker did not see the body outside Mission
         self._start_leg(from_policy=False)
 
     def _start_leg(self, from_policy: bool) -> None:
