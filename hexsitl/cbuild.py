@@ -302,7 +302,7 @@ def _compile(compiler: Compiler, flags, files, c_files, folder: Path, stem: str,
 
 def _keep_sources(work: Path, kept: Path, files):
     _remove(kept)
-    kept.mkdir()
+    kept.mkdir(exist_ok=True)
     for fname in files:
         os.replace(work / fname, kept / fname)
 

@@ -89,12 +89,10 @@ def test_concurrent_cold_builders_compile_once(counted, tmp_path, monkeypatch):
     while not all((tmp_path / f"ready{i}").exists() for i in range(n)):
         assert all(c.poll() is None for c in children), [c.communicate() for c in children]
     (tmp_path / "go").touch()
-    results = []
-    for child in children:
-        out, err = child.communicate(timeout=120)
-        assert child.returncode == 0, err
-        results.append(json.loads(out.strip().splitlines()[-1]))
-    assert compiles(counted) == 1
+    finished = [child.communicate(timeout=120) for child in children]
+    assert compiles(counted) == 1  # one compiler call into the cache, whatever else happened
+    assert all(child.returncode == 0 for child in children), [err for _, err in finished]
+    results = [json.loads(out.strip().splitlines()[-1]) for out, _ in finished]
     assert sum(r["compiled"] for r in results) == 1
     assert sum(r["disk_hits"] for r in results) == n - 1
     assert all(r["answer"] == 42 for r in results)
