@@ -1,0 +1,178 @@
+"""Who flies a mission, and how it ends: the leg plan, the policy's preflight check, missions
+flown once with each end action, looping as opt-in, and mixed policy / model-based missions,
+all in-process with the real simulator, PositionController and ONNX policies."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("pymavlink")
+
+from hexsitl.models.control import PositionController  # noqa: E402
+from hexsitl.simulator import Simulator  # noqa: E402
+from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
+from hexsitl.sitl.geo import Home  # noqa: E402
+from hexsitl.sitl.mission import Mission, MissionItem  # noqa: E402
+from hexsitl.sitl.modes import CommandResult, FlightMode, Severity  # noqa: E402
+from hexsitl.sitl.params import ParamStore  # noqa: E402
+from hexsitl.sitl.pilot import OnnxPilot  # noqa: E402
+from hexsitl.sitl.pilots import Envelope, Pilot, PilotMode, plan_legs  # noqa: E402
+from hexsitl.sitl.preflight import check_policy  # noqa: E402
+from hexsitl.sitl.vehicle import Vehicle  # noqa: E402
+from hexsitl.tracks import load_track  # noqa: E402
+
+FIXTURES = Path(__file__).parent / "fixtures"
+POLICY, UNDERTRAINED = FIXTURES / "sitl_policy.onnx", FIXTURES / "sitl_policy_undertrained.onnx"
+HOME = Home()
+SQUARE = [(3.0, 0.0), (0.0, 3.0), (-3.0, 0.0), (0.0, -3.0)]
+
+
+def items_at(points, alt=2.5, radius=1.0, yaws=None):
+    out = []
+    for i, (n, e) in enumerate(points):
+        lat, lon, _ = HOME.to_int(np.array([n, e, -alt]))
+        out.append(MissionItem(seq=i, frame=6, command=16, param2=radius,
+                               param4=math.nan if yaws is None else yaws[i], x=lat, y=lon, z=alt))
+    return out
+
+
+def vehicle(policy=POLICY, mission=None, **params):
+    pilot = OnnxPilot(policy)
+    body, cfg = pilot.info.airframe, pilot.info.config
+    store = ParamStore()
+    for k, v in params.items():
+        assert store.set(k, v) is None
+    return Vehicle(Simulator(body, cfg), PositionController(body, cfg), store, pilot=pilot, mission=mission)
+
+
+def fly(v, seconds, until):
+    """Step up to `seconds`; returns (reached gate seqs, status texts) and whether `until` held."""
+    reached, texts = [], []
+    for _ in range(int(round(seconds / v.dt))):
+        v.step()
+        for e in v.events:
+            if isinstance(e, GateReached):
+                reached.append(e.seq)
+            elif isinstance(e, StatusText):
+                texts.append(e.text)
+        v.events.clear()
+        if until(v):
+            return reached, texts, True
+    return reached, texts, False
+
+
+def test_plan_legs_rules():
+    own = load_track("circle")
+    square = Mission.from_items(items_at(SQUARE), HOME, loop=False, world_radius=500).track
+    plan = plan_legs(PilotMode.AUTO, own, own, True, True)
+    assert plan.pilots == (Pilot.POLICY,) * 4
+    plan = plan_legs(PilotMode.AUTO, square, own, False, True)
+    assert plan.pilots == (Pilot.MODEL,) * 4
+    assert plan.reasons[0] == "gate 1 4.2 m on > 2.3" and plan.reasons[1] == "gate 1 4.2 m from last > 2.3"
+    # the policy's kind of track elsewhere: a shifted, turned copy that loops is all policy
+    turned = dataclasses.replace(own, gates=tuple(dataclasses.replace(g, position=(g.position[1] + 1.0, -g.position[0],
+                                                                                  g.position[2]), yaw=g.yaw - math.pi / 2)
+                                                  for g in own.gates))
+    assert plan_legs(PilotMode.AUTO, turned, own, False, True).pilots == (Pilot.POLICY,) * 4
+    # flown once, its last leg has no next gate, which the looping policy never saw
+    once = dataclasses.replace(turned, loop=False)
+    plan = plan_legs(PilotMode.AUTO, once, own, False, True)
+    assert plan.pilots == (Pilot.POLICY,) * 3 + (Pilot.MODEL,) and "no next gate" in plan.reasons[3]
+    assert plan_legs(PilotMode.AUTO, own, own, True, False).pilots == (Pilot.MODEL,) * 4  # unfit policy
+    assert plan_legs(PilotMode.MODEL, own, own, True, True).pilots == (Pilot.MODEL,) * 4
+    assert plan_legs(PilotMode.POLICY, square, own, False, False).pilots == (Pilot.POLICY,) * 4
+    env = Envelope.of(own)
+    assert env.max_spacing == pytest.approx(2.1213 * 1.1, abs=1e-3)
+    assert env.max_turn == pytest.approx(math.radians(105))
+
+
+def test_preflight_passes_fixture_and_fails_undertrained():
+    for path, ok in ((POLICY, True), (UNDERTRAINED, False)):
+        p = OnnxPilot(path)
+        ctrl = PositionController(p.info.airframe, p.info.config)
+        r = check_policy(p, p.info.airframe, p.info.config, ctrl, p.info.track, 3.0)
+        assert r.ok is ok
+        if ok:
+            assert r.flown == pytest.approx(3.0) and r.reason == ""
+        else:
+            assert r.flown < 3.0 and r.reason.endswith(f"at {r.flown:.2f} s")
+
+
+def test_undertrained_policy_refused_at_arming_in_policy_mode():
+    v = vehicle(UNDERTRAINED, mission=Mission.from_track(load_track("circle"), HOME), HX_PILOT=1)
+    assert v.arm() is CommandResult.DENIED and not v.armed
+    text = [e for e in v.events if isinstance(e, StatusText)]
+    assert text[-1].severity is Severity.CRITICAL and text[-1].text.startswith("arming refused, preflight: ")
+    assert len(text[-1].text) <= 50  # one STATUSTEXT
+    # model-based mode arms without running it
+    v.params.set("HX_PILOT", 2)
+    v.preflight = None
+    assert v.arm() is CommandResult.ACCEPTED and v.preflight is None
+
+
+def test_auto_flies_its_own_track_with_the_policy_once_then_holds():
+    v = vehicle(mission=Mission.from_track(load_track("circle"), HOME))
+    assert v.arm() is CommandResult.ACCEPTED and v.preflight.ok
+    assert v.start_mission() is CommandResult.ACCEPTED
+    reached, texts, done = fly(v, 40, lambda v: v.mission_state == "complete")
+    assert done and reached == [0, 1, 2, 3]
+    assert "pilot auto: all legs policy" in texts and "leg 0: policy" in texts
+    assert v.mode is FlightMode.HOLD and texts[-1] == "mission complete: hold"
+    fly(v, 1.0, lambda v: False)
+    assert v.mission_state == "complete" and v.tracker.done  # no second lap
+
+
+@pytest.mark.parametrize("end, mode", [(1, FlightMode.LAND), (2, FlightMode.RTL)])
+def test_square_is_model_based_and_ends_with_hx_mis_end(end, mode):
+    v = vehicle(mission=Mission.from_items(items_at(SQUARE), HOME, loop=False, world_radius=500), HX_MIS_END=end)
+    assert v.arm() is CommandResult.ACCEPTED
+    assert v.start_mission() is CommandResult.ACCEPTED
+    reached, texts, done = fly(v, 60, lambda v: v.mission_state == "complete")
+    assert done and reached == [0, 1, 2, 3] and v.mode is mode
+    assert any(t.startswith("leg 0: model-based, gate 1 4.2 m") for t in texts)
+    assert v.flying is None  # no pilot flies a mission any more
+    _, _, disarmed = fly(v, 40, lambda v: not v.armed)
+    assert disarmed and v.landed
+    pos = v.kin[0]
+    if mode is FlightMode.RTL:
+        assert np.hypot(pos[0], pos[1]) < 0.3  # back home
+    else:
+        assert np.hypot(pos[0], pos[1] + 3.0) < 0.5  # landed at the last waypoint
+
+
+def test_undertrained_policy_auto_mode_flies_the_circle_model_based():
+    v = vehicle(UNDERTRAINED, mission=Mission.from_track(load_track("circle"), HOME))
+    assert v.arm() is CommandResult.ACCEPTED and not v.preflight.ok
+    assert v.start_mission() is CommandResult.ACCEPTED
+    reached, texts, done = fly(v, 60, lambda v: v.mission_state == "complete")
+    assert done and reached == [0, 1, 2, 3]
+    assert "pilot auto: all legs model-based" in texts and "leg 0: model-based, no fit policy" in texts
+
+
+def test_mixed_mission_policy_then_model_based():
+    """A shifted copy of the circle flown once: policy legs, then the last gate model-based."""
+    own = load_track("circle")
+    pts = [(g.position[0] + 0.5, g.position[1] + 0.5) for g in own.gates]
+    yaws = [math.degrees(g.yaw) for g in own.gates]
+    m = Mission.from_items(items_at(pts, alt=1.5, yaws=yaws), HOME, loop=False, world_radius=500)
+    v = vehicle(mission=m)
+    assert v.arm() is CommandResult.ACCEPTED and v.start_mission() is CommandResult.ACCEPTED
+    reached, texts, done = fly(v, 60, lambda v: v.mission_state == "complete")
+    assert done and reached == [0, 1, 2, 3]
+    assert "pilot auto: 3 of 4 legs policy" in texts
+    legs = [t for t in texts if t.startswith("leg ")]
+    assert legs == ["leg 0: policy", "leg 3: model-based, last gate: no next gate (trained on a loop)"]
+    assert v.preflight.ok and v.mode is FlightMode.HOLD
+
+
+def test_hx_mis_loop_repeats():
+    v = vehicle(mission=Mission.from_items(items_at(SQUARE), HOME, loop=True, world_radius=500), HX_MIS_LOOP=1)
+    assert v.arm() is CommandResult.ACCEPTED and v.start_mission() is CommandResult.ACCEPTED
+    reached, _, _ = fly(v, 80, lambda v: v.tracker.passed >= 6)
+    assert reached[:6] == [0, 1, 2, 3, 0, 1] and v.mission_state == "active" and v.mode is FlightMode.MISSION
