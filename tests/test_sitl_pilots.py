@@ -172,7 +172,10 @@ def test_mixed_mission_policy_then_model_based():
 
 
 def test_hx_mis_loop_repeats():
-    v = vehicle(mission=Mission.from_items(items_at(SQUARE), HOME, loop=True, world_radius=500), HX_MIS_LOOP=1)
+    own = load_track("circle")
+    items = items_at([g.position[:2] for g in own.gates], alt=1.5, yaws=[math.degrees(g.yaw) for g in own.gates])
+    v = vehicle(mission=Mission.from_items(items, HOME, loop=True, world_radius=500), HX_MIS_LOOP=1)
+    assert v.is_own_track() and v.mission.repeat  # snapped to the policy's own gates, still repeating
     assert v.arm() is CommandResult.ACCEPTED and v.start_mission() is CommandResult.ACCEPTED
     reached, _, _ = fly(v, 80, lambda v: v.tracker.passed >= 6)
     assert reached[:6] == [0, 1, 2, 3, 0, 1] and v.mission_state == "active" and v.mode is FlightMode.MISSION
