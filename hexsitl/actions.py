@@ -39,3 +39,15 @@ def actions_to_commands(actions) -> np.ndarray:
         a = a.astype(np.float64)
     lo, hi = COMMAND_RANGE
     return np.clip((a + a.dtype.type(OFFSET)) * a.dtype.type(SCALE), a.dtype.type(lo), a.dtype.type(hi))
+
+
+def commands_to_actions(commands) -> np.ndarray:
+    """The inverse of `actions_to_commands` on [0, 1]: a = U / SCALE - OFFSET.
+
+    Args:
+        commands: (..., n) motor commands U in [0, 1] (a controller that outputs commands, e.g.
+            an ONNX policy, driving an env that takes actions).
+    Returns:
+        (..., n) float64 actions in [-1, 1] for commands in [0, 1].
+    """
+    return np.asarray(commands, dtype=float) / SCALE - OFFSET

@@ -103,3 +103,12 @@ def test_env_core_commands_are_the_functions(backend):
     # and the mapping matters: another one would have moved the rotors elsewhere
     other = core.sim.step(before, np.clip(ACTIONS, 0.0, 1.0))
     assert np.abs(other[:, 13:] - expect[:, 13:]).max() > 1.0
+
+
+def test_commands_to_actions_inverts_the_mapping_on_the_command_range():
+    from hexsitl.actions import commands_to_actions
+
+    u = np.linspace(0.0, 1.0, 11).reshape(1, 11)
+    a = commands_to_actions(u)
+    assert a[0, 0] == -1.0 and a[0, -1] == 1.0 and a[0, 5] == 0.0
+    np.testing.assert_allclose(actions_to_commands(a), u, rtol=0, atol=1e-15)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl.actions import commands_to_actions
 from hexsitl.env.config import CrashReason, EnvConfig, StartConfig
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.config import TrainConfig
@@ -39,9 +40,14 @@ class EvalResult:
                 "steps": self.steps}
 
 
-def evaluation_config(physics: str) -> EnvConfig:
-    """The env of the paper's fitness: the track's fixed start and its own bounds."""
-    return EnvConfig(physics=PhysicsConfig(physics), start=StartConfig(enabled=False))
+def evaluation_config(physics) -> EnvConfig:
+    """The env of the paper's fitness: the track's fixed start and its own bounds.
+
+    physics: a physics name ("paper" | "realistic": its default settings) or a full PhysicsConfig
+    (an exported policy's own settings, control rate included).
+    """
+    config = physics if isinstance(physics, PhysicsConfig) else PhysicsConfig(physics)
+    return EnvConfig(physics=config, start=StartConfig(enabled=False))
 
 
 def rollout(policy, airframe, track, env_config: EnvConfig):
@@ -53,7 +59,7 @@ def rollout(policy, airframe, track, env_config: EnvConfig):
     positions, speeds = [core.states[0, 0:3].copy()], [float(np.linalg.norm(core.states[0, 3:6]))]
     for _ in range(env_config.episode_steps):
         commands = policy(obs)
-        out = core.step(2.0 * np.asarray(commands, dtype=float) - 1.0)
+        out = core.step(commands_to_actions(commands))
         if out.done_idx.size:
             return out, np.array(positions), np.array(speeds)
         positions.append(core.states[0, 0:3].copy())
@@ -78,14 +84,15 @@ def _check_fit(source, policy, airframe, config: EnvConfig) -> None:
 
 
 def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None,
-             airframe=None, physics: str | None = None) -> EvalResult:
+             airframe=None, physics=None) -> EvalResult:
     """Fitness of a trained policy: gates passed in a deterministic 12 s rollout from the start.
 
     Args:
         run_dir: a training folder (or an .onnx file when `policy` is None).
         track: Track or name/path; default the track the policy was trained on.
         crash_means_zero: the public code's rule (a crash scores 0 gates).
-        policy, airframe, physics: override what is read from run_dir.
+        policy, airframe, physics: override what is read from run_dir (physics: a name or a
+            PhysicsConfig).
     """
     from hexsitl.env.factory import resolve_inputs
     from hexsitl.learning.policy import load_policy
@@ -98,7 +105,7 @@ def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None
         pol = policy or OnnxPolicy(run_dir)
         airframe = airframe or pol.airframe
         track = track or pol.track
-        physics = physics or pol.physics
+        physics = physics or pol.physics_config
     else:
         run_dir = art.check_run_dir(run_dir)
         pol = policy or load_policy(run_dir)
