@@ -38,7 +38,10 @@ def _speed(value: str | None) -> float | None:
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="New flight log (JSON lines, written live); parameters persist next to it.")
 @force_option("the --log file")
 @click.option("--duration", type=Finite(min=0), default=None, help="Stop after this many simulated seconds.")
-def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, force, duration):
+@click.option("--pilot", type=click.Choice(["auto", "policy", "model"]), default=None,
+              help="Who flies missions (sets HX_PILOT): auto = the policy where it was trained, the model-based "
+                   "controller elsewhere. Default: auto (or the persisted HX_PILOT).")
+def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, force, duration, pilot):
     """Run the SITL vehicle until interrupted (Ctrl-C)."""
     from hexsitl.sitl.builder import build_server
     from hexsitl.sitl.geo import Home
@@ -49,7 +52,7 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
     links = {k: (None if v is None or v.lower() == "none" else v) for k, v in (("gcs", gcs), ("api", api))}
     server = build_server(policy, model=model, track=track, gcs=links["gcs"], api=links["api"],
                           home=Home.parse(home), speed=_speed(speed), signing_key=signing_key,
-                          log=log_path, status=StatusLine())
+                          log=log_path, status=StatusLine(), pilot_mode=pilot)
     previous = signal.signal(signal.SIGTERM, lambda *_: server.stop())
     v = server.vehicle
     click.echo(f"hexsitl sitl: {v.sim.airframes[0].name} ({v.n} rotors, {v.physics.value} physics, "

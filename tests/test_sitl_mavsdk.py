@@ -85,8 +85,8 @@ def test_mavsdk_typed_params():
         seen["cruise_after"] = await param.get_param_float("MPC_XY_CRUISE")
         return seen
 
-    seen, err = asyncio.run(_session(POLICY, body))
-    ints = {p.name: p.default for p in PARAMS if p.type is ParamType.INT32}
+    seen, err = asyncio.run(_session(POLICY, body, ["--pilot", "model"]))
+    ints = {p.name: p.default for p in PARAMS if p.type is ParamType.INT32} | {"HX_PILOT": 2}  # --pilot model
     floats = {p.name: p.default for p in PARAMS if p.type is ParamType.REAL32} | {"HX_SIM_SPEED": 0.0}  # --speed max
     assert seen["ints"] == ints and set(seen["floats"]) == set(floats)
     assert seen["get_int"] == ints  # get_param_int works for every integer parameter listed

@@ -53,7 +53,7 @@ def resolve_mission(track, info, home: Home):
 
 def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, api: str | None = DEFAULT_API,
                  home: Home | None = None, speed: float | None = None, signing_key=None, log=None,
-                 status=None, config: ServerConfig | None = None) -> Server:
+                 status=None, config: ServerConfig | None = None, pilot_mode: str | None = None) -> Server:
     """Load everything, check it early, and return a ready Server (sockets open, not running).
 
     Args:
@@ -62,7 +62,8 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
         gcs, api: link endpoints (udpout:HOST:PORT / udpin:HOST:PORT) or None.
         home: Home (default 52.334 N, 4.865 E, 0 m). speed: real-time factor, 0 = max, None = the
             persisted HX_SIM_SPEED. signing_key: key file. log: flight log file (JSON lines); the
-            parameters persist next to it.
+            parameters persist next to it. pilot_mode: "auto", "policy" or "model" (HX_PILOT), None =
+            the persisted value.
     """
     from hexsitl.models.control import PositionController
     from hexsitl.simulator import Simulator
@@ -82,7 +83,12 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
     if not endpoints:
         raise SitlError("at least one link (--gcs or --api) is needed")
     key = load_signing_key(signing_key) if signing_key is not None else None
-    params = ParamStore(params_path_for(log), overrides=None if speed is None else {"HX_SIM_SPEED": float(speed)})
+    from hexsitl.sitl.pilots import PilotMode
+
+    overrides = {} if speed is None else {"HX_SIM_SPEED": float(speed)}
+    if pilot_mode is not None:
+        overrides["HX_PILOT"] = int(PilotMode[pilot_mode.upper()])
+    params = ParamStore(params_path_for(log), overrides=overrides)
     physics = pilot.info.config
     controller = PositionController(airframe, physics)
     if mission is not None:
