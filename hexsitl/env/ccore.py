@@ -27,9 +27,8 @@ from typing import NamedTuple
 import numpy as np
 
 from hexsitl import cbuild
-from hexsitl.env import starts
+from hexsitl.env import core, starts
 from hexsitl.env.config import CrashReason, EnvConfig
-from hexsitl.env import core
 from hexsitl.env.core import StepOut, batch_bodies, body_hover_starts
 from hexsitl.errors import ConfigError, SimulationError
 from hexsitl.models.dynamics import Physics
