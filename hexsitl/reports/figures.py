@@ -48,9 +48,10 @@ def save_png(fig, path, dpi: int = 100) -> Path:
 #: one line under a learning-dynamics panel's title saying what is plotted (hexsitl.metrics.learning;
 #: r~ is a training's episode returns smoothed by a centred sliding median of the run's window)
 DYNAMICS_NOTES = {
-    "max_reward": "highest smoothed episode return r~ of each training",
-    "learning_speed": "max r~ over [t_b, t_c] / (t_c - t_b); none where r~ never settles after t_b",
-    "stability": "mean |r~(t+1) - r~(t)| per episode; lower is steadier",
+    "max_reward": "highest smoothed return r~ of each training",
+    "learning_speed": "max r~ on [t_b, t_c] / (t_c - t_b), t_c: r~ stays within 10 % of its end\n"
+                      "(none for a training whose r~ never settles after t_b)",
+    "stability": "mean |r~(t+1) - r~(t)| over episodes t; lower is steadier",
     "t_b_steps": "env step t_b of the largest one-episode rise of r~",
 }
 
@@ -63,8 +64,14 @@ def _band_plot(ax, x, band, c, label: str, floor: float | None = None) -> None:
             markersize=4, markevery=None if not isolated.any() else np.flatnonzero(isolated).tolist())
     if np.isfinite(band.low).any():
         low = band.low if floor is None else np.maximum(band.low, floor)
-        ax.fill_between(x, low, band.high, color=c, alpha=0.2, linewidth=0,
-                        label=f"{int(100 * band.level)} % band" + ("" if floor is None else f" (>= {floor:g})"))
+        label = f"{int(100 * band.level)} % band" + ("" if floor is None else f" (>= {floor:g})")
+        lone = _isolated(low)  # a band column between undefined ones: fill_between draws nothing there
+        spans = np.isfinite(low).sum() > lone.sum()
+        if spans:
+            ax.fill_between(x, low, band.high, color=c, alpha=0.2, linewidth=0, label=label)
+        if lone.any():
+            ax.vlines(np.asarray(x)[lone], low[lone], band.high[lone], color=c, alpha=0.2, linewidth=8,
+                      label=None if spans else label)
 
 
 def _isolated(y) -> np.ndarray:
@@ -110,12 +117,14 @@ def _series_axes(ax, series, c: str = "tab:blue", note: str | None = None) -> No
 
 
 def _floor_limits(ax, finite) -> None:
-    """Value limits of a non-negative quantity: from 0 (just below, so points at 0 show), at least to 1
-    when every value is 0 (matplotlib would centre a +-0.05 range on it)."""
-    top = ax.get_ylim()[1]
+    """Value limits of a non-negative quantity: where matplotlib's margin would show negative values
+    (data at or near 0), start just below 0 (so points at 0 stay visible); an all-zero quantity
+    reaches 1 (matplotlib would centre a +-0.05 range on it). Data far from 0 keep their range."""
+    bottom, top = ax.get_ylim()
     if float(np.max(finite)) <= 0.0:
         top = 1.0
-    ax.set_ylim(-0.03 * top, top)
+    if bottom < 0.0:
+        ax.set_ylim(-0.03 * top, top)
 
 
 def _ranges(values) -> str:
@@ -140,7 +149,7 @@ def fitness_figure(fitness: dict, diversity, title: str):
     for ax, s, c in zip(axes, (fitness["mean_fitness"], fitness["max_fitness"], diversity),
                         ("tab:blue", "tab:red", "tab:green")):
         _series_axes(ax, s, c)
-    fig.suptitle(f"{title}: {_progress(fitness['max_fitness'])}", fontsize=11)
+    fig.suptitle(f"{title}; {_progress(fitness['max_fitness'])}", fontsize=11)
     return fig
 
 
@@ -233,12 +242,12 @@ def _smoothing(windows, asked: int | None = None) -> str:
         return "(dots: episode returns)"
     span = f"{windows[0]} episodes" if len(windows) == 1 else f"{windows[0]} to {windows[-1]} episodes"
     if asked is None:
-        why = "a tenth of each training's episodes at most"
+        why = "at most a tenth of each training's episodes"
     elif windows == [asked]:
-        why = f"the window asked for, {asked} episodes"
+        why = "the run's dynamics_window, or the report's --window"
     else:
-        why = (f"{asked} episodes (the run's dynamics_window or --window), cut to a tenth of a "
-               "training's episodes where it has fewer than ten windows")
+        why = (f"the run's dynamics_window (or --window) of {asked} episodes, cut to a tenth of the "
+               f"episodes of a training with fewer than {10 * asked}")
     return f"dots: episode returns; thin lines: each training's centred sliding median over {span}\n({why})"
 
 
@@ -271,18 +280,18 @@ def radar_figure(tasks, values: dict, title: str, unit: str = "gates"):
     ax.set_xticks(angles)
     ax.set_xticklabels(list(tasks))
     ax.set_rlabel_position(180.0 / max(t, 1))  # between the first two spokes
-    ax.set_ylim(0.0, max(1.0, 1.08 * top))
+    ax.set_ylim(0.0, max(1.0, 1.15 * top))
     ax.set_title(f"{title} [{unit}]", fontsize=11)
     ax.legend(fontsize=8, loc="upper right", bbox_to_anchor=(1.25, 1.1))
     return fig
 
 
-def _tick_label(label: str, n: int, width: int = 14) -> str:
-    """A design's box label: its name wrapped to `width` characters and its sample count."""
+def _tick_label(label: str, d, width: int = 14) -> str:
+    """A design's box label: its name wrapped to `width` characters, its sample count and median."""
     import textwrap
 
     name = "\n".join(textwrap.wrap(str(label), width, break_on_hyphens=False)) or str(label)
-    return f"{name}\nn = {n}"
+    return f"{name}\nn = {d.size}" + (f", median {np.median(d):.3g}" if d.size else "")
 
 
 def box_figure(tasks, samples: dict, title: str, unit: str):
@@ -291,12 +300,12 @@ def box_figure(tasks, samples: dict, title: str, unit: str):
     Args:
         tasks: (T,) task names.
         samples: task -> {design label -> (K,) samples, NaN for missing (left out)}.
-    Each box is labelled (horizontally, under its own tick) with the design and its number of
-    samples; a non-negative metric's axis starts at 0.
+    Each box is labelled (horizontally, under its own tick) with the design, its number of
+    samples and their median; a non-negative metric's axis starts at 0.
     """
     t = max(1, len(tasks))
     designs = max([len(samples.get(task, {})) for task in tasks] + [1])
-    fig = new_figure(max(5.0, max(3.4, 1.05 * designs + 0.6) * t), 4.4)
+    fig = new_figure(max(5.0, max(3.6, 1.2 * designs + 0.6) * t), 4.4)
     axes = np.atleast_1d(fig.subplots(1, t, squeeze=False)[0])
     for ax, task in zip(axes, tasks):
         per = samples.get(task, {})
@@ -323,9 +332,9 @@ def box_figure(tasks, samples: dict, title: str, unit: str):
             _floor_limits(ax, finite)
         ax.set_xticks(positions)
         ax.set_xlim(0.4, len(labels) + 0.6)
-        ax.set_xticklabels([_tick_label(k, d.size) for k, d in zip(labels, data)], fontsize=8)
+        ax.set_xticklabels([_tick_label(k, d) for k, d in zip(labels, data)], fontsize=8)
         ax.set_title(task, fontsize=10)
-        ax.set_ylabel(unit)
+        ax.set_ylabel(f"{title} [{unit}]" if len(unit) <= 3 else unit)  # a bare "s" says little
         ax.grid(True, axis="y", linewidth=0.3, alpha=0.5)
     fig.suptitle(title, fontsize=11)
     return fig
