@@ -15,6 +15,8 @@ pytest.importorskip("onnxruntime")
 pytest.importorskip("pymavlink")
 
 from hexsitl.models.control import PositionController  # noqa: E402
+from hexsitl.tracks import load_track  # noqa: E402
+
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
@@ -25,7 +27,6 @@ from hexsitl.sitl.pilot import OnnxPilot  # noqa: E402
 from hexsitl.sitl.pilots import Envelope, Pilot, PilotMode, plan_legs  # noqa: E402
 from hexsitl.sitl.preflight import check_policy  # noqa: E402
 from hexsitl.sitl.vehicle import Vehicle  # noqa: E402
-from hexsitl.tracks import load_track  # noqa: E402
 
 FIXTURES = Path(__file__).parent / "fixtures"
 POLICY, UNDERTRAINED = FIXTURES / "sitl_policy.onnx", FIXTURES / "sitl_policy_undertrained.onnx"
@@ -76,9 +77,11 @@ def test_plan_legs_rules():
     assert plan.pilots == (Pilot.MODEL,) * 4
     assert plan.reasons[0] == "gate 1 4.2 m on > 2.3" and plan.reasons[1] == "gate 1 4.2 m from last > 2.3"
     # the policy's kind of track elsewhere: a shifted, turned copy that loops is all policy
-    turned = dataclasses.replace(own, gates=tuple(dataclasses.replace(g, position=(g.position[1] + 1.0, -g.position[0],
-                                                                                  g.position[2]), yaw=g.yaw - math.pi / 2)
-                                                  for g in own.gates))
+    def turn(g):  # 90 degrees clockwise about home, then 1 m north
+        return dataclasses.replace(g, position=(g.position[1] + 1.0, -g.position[0], g.position[2]),
+                                   yaw=g.yaw - math.pi / 2)
+
+    turned = dataclasses.replace(own, gates=tuple(turn(g) for g in own.gates))
     assert plan_legs(PilotMode.AUTO, turned, own, False, True).pilots == (Pilot.POLICY,) * 4
     # flown once, its last leg has no next gate, which the looping policy never saw
     once = dataclasses.replace(turned, loop=False)

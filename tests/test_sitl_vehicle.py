@@ -16,14 +16,15 @@ pytest.importorskip("pymavlink")
 from hexsitl.models.airframe import Airframe  # noqa: E402
 from hexsitl.models.control import PositionController  # noqa: E402
 from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
+from hexsitl.tracks import load_track  # noqa: E402
+
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
 from hexsitl.sitl.mission import Mission  # noqa: E402
-from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Severity  # noqa: E402
+from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Phase, Severity  # noqa: E402
 from hexsitl.sitl.params import ParamStore  # noqa: E402
 from hexsitl.sitl.pilot import OnnxPilot, read_policy_info  # noqa: E402
 from hexsitl.sitl.vehicle import GateReached, StatusText, Vehicle  # noqa: E402
-from hexsitl.tracks import load_track  # noqa: E402
 
 POLICY = Path(__file__).parent / "fixtures" / "sitl_policy.onnx"
 
@@ -212,9 +213,9 @@ def test_the_policy_takes_over_at_rest_at_its_start_or_before_the_target_gate():
     v = make_vehicle(mission=False)
     v.set_mission(_uploaded(circle))
     take_off(v)
-    assert v.start_mission() is CommandResult.ACCEPTED and v.phase == "approach"
+    assert v.start_mission() is CommandResult.ACCEPTED and v.phase is Phase.APPROACH
     np.testing.assert_allclose(v.entry_point(), circle.start_position)  # the fitness flight's start
-    assert run(v, 20, lambda v: v.phase == "policy")
+    assert run(v, 20, lambda v: v.phase is Phase.POLICY)
     assert np.linalg.norm(v.state[0:3] - circle.start_position) < ENTRY_SETTLED
     assert np.linalg.norm(v.state[3:6]) < ENTRY_SETTLED
     # a mission that is not the policy's track: 1 m before its first gate, against the normal

@@ -1,8 +1,8 @@
 """The SITL flight log: JSON lines of events and of the vehicle state at 10 Hz of simulated time.
 
 Lines: {"t": s, "event": text} and {"t": s, "mode": ..., "armed": ..., "pos": [x, y, z] NED m,
-"vel": [...] m/s, "euler": [...] rad, "u": [...] motor commands, "target": seq, "pilot": "policy" | "model-based" | null (who flies
-the mission leg; null outside Mission)}. Written through a
+"vel": [...] m/s, "euler": [...] rad, "u": [...] motor commands, "target": seq, "pilot":
+"policy" | "model-based" | null (who flies the vehicle in Mission; null outside)}. Written through a
 buffered file, flushed at most once per second of wall time and at close.
 """
 
@@ -43,7 +43,7 @@ class FlightLog:
                      "pos": [round(float(x), 4) for x in pos], "vel": [round(float(x), 4) for x in vel],
                      "euler": [round(float(x), 4) for x in euler],
                      "u": [round(float(x), 4) for x in v.commands], "target": v.target_seq,
-                     "pilot": None if v.flying is None else v.flying.value})
+                     "pilot": None if v.flying_now is None else v.flying_now.value})
 
     def close(self) -> None:
         self.file.close()

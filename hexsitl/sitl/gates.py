@@ -34,7 +34,7 @@ class GateTracker:
     def reset(self, target: int = 0) -> None:
         self.target = int(target) % self.track.n_gates
         self.passed = 0
-        self._prev = None
+        self._prev: float | None = None
 
     def resync(self, position) -> None:
         """Follow on from `position` (3,) without counting a pass: after a gap in the positions

@@ -6,8 +6,8 @@ next gate (from the previous gate for the last gate of a mission that does not l
 2 x param2 (the acceptance radius) when param2 > 0, else (0 or NaN, PX4's "default") 2 m.
 NAV_TAKEOFF items are implied (the vehicle takes off before the gates), NAV_LAND /
 NAV_RETURN_TO_LAUNCH / NAV_LOITER_UNLIM after the gates say what happens after the last gate of
-a mission flown once (without one, the HX_MIS_END parameter says), DO_CHANGE_SPEED is accepted and ignored (the policy flies at its own speed). Any other
-command is refused with MAV_MISSION_UNSUPPORTED.
+a mission flown once (without one, the HX_MIS_END parameter says), DO_CHANGE_SPEED is accepted
+and ignored (the policy flies at its own speed). Any other command is refused with MAV_MISSION_UNSUPPORTED.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ class MissionItem:
     autocontinue: int = 1
 
     @classmethod
-    def from_message(cls, msg) -> "MissionItem":
+    def from_message(cls, msg) -> MissionItem:
         """From a MISSION_ITEM_INT or a (float) MISSION_ITEM message."""
         x, y = msg.x, msg.y
         if msg.get_type() == "MISSION_ITEM":
@@ -126,7 +126,7 @@ class Mission:
         return None
 
     @classmethod
-    def from_track(cls, track: Track, home: Home, repeat: bool = False) -> "Mission":
+    def from_track(cls, track: Track, home: Home, repeat: bool = False) -> Mission:
         """The mission whose waypoints are the track's gates (relative altitudes, param4 = yaw).
 
         The track keeps its own looping geometry (what the policy observes after the last
@@ -141,7 +141,7 @@ class Mission:
         return cls(items=tuple(items), track=track, gate_seq=tuple(range(track.n_gates)), repeat=repeat)
 
     @classmethod
-    def from_items(cls, items, home: Home, loop: bool, world_radius: float) -> "Mission":
+    def from_items(cls, items, home: Home, loop: bool, world_radius: float) -> Mission:
         """Check uploaded items and turn their waypoints into gates; raises MissionRejected."""
         items = tuple(items)
         positions, yaws, sizes, seqs, end = [], [], [], [], None
@@ -151,7 +151,8 @@ class Mission:
                 if not (math.isnan(it.param4) or math.isfinite(it.param4)):
                     raise MissionRejected(INVALID_PARAM4, f"item {it.seq}: yaw must be finite or NaN")
                 if not (math.isnan(it.param2) or 0.0 <= it.param2 <= 50.0):
-                    raise MissionRejected(INVALID_PARAM2, f"item {it.seq}: acceptance radius must be in [0, 50] m or NaN")
+                    raise MissionRejected(INVALID_PARAM2,
+                                          f"item {it.seq}: acceptance radius must be in [0, 50] m or NaN")
                 yaws.append(math.radians(it.param4) if math.isfinite(it.param4) else math.nan)
                 sizes.append(2.0 * max(it.param2, 0.1) if it.param2 > 0 else 2.0)
                 seqs.append(it.seq)

@@ -28,12 +28,12 @@ class FlightMode(Enum):
         return (main << 16) | (sub << 24)
 
     @classmethod
-    def from_custom_mode(cls, custom_mode: int) -> "FlightMode | None":
+    def from_custom_mode(cls, custom_mode: int) -> FlightMode | None:
         main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
         return cls.from_main_sub(main, sub)
 
     @classmethod
-    def from_main_sub(cls, main: int, sub: int) -> "FlightMode | None":
+    def from_main_sub(cls, main: int, sub: int) -> FlightMode | None:
         for mode in cls:
             if mode.value == (main, sub):
                 return mode
@@ -42,6 +42,20 @@ class FlightMode(Enum):
     @property
     def label(self) -> str:
         return {"TAKEOFF": "Takeoff", "HOLD": "Hold", "MISSION": "Mission", "RTL": "RTL", "LAND": "Land"}[self.name]
+
+
+class Phase(Enum):
+    """What the vehicle is doing within its mode (the state of its flight state machine)."""
+
+    IDLE = "idle"  # on the ground (or disarmed)
+    TAKEOFF = "takeoff"
+    HOLD = "hold"
+    LAND = "land"
+    RTL_CLIMB = "rtl climb"
+    RTL_RETURN = "rtl return"
+    APPROACH = "approach"  # Mission: the PositionController brings the body to a policy leg's entry
+    POLICY = "policy"  # Mission: the ONNX policy flies
+    MODEL_LEG = "model leg"  # Mission: the PositionController flies a leg
 
 
 class LandedState(IntEnum):

@@ -59,19 +59,26 @@ I, F = ParamType.INT32, ParamType.REAL32
 
 #: the vehicle's parameters, in the order PARAM_REQUEST_LIST streams them
 PARAMS = (
-    ParamDef("MIS_TAKEOFF_ALT", F, 2.5, 0.5, 100.0, "m", "takeoff altitude above home when MAV_CMD_NAV_TAKEOFF gives NaN"),
-    ParamDef("MPC_XY_CRUISE", F, 2.0, 0.1, 10.0, "m/s", "horizontal speed of RTL, reposition and model-based mission legs"),
+    ParamDef("MIS_TAKEOFF_ALT", F, 2.5, 0.5, 100.0, "m",
+             "takeoff altitude above home when MAV_CMD_NAV_TAKEOFF gives NaN"),
+    ParamDef("MPC_XY_CRUISE", F, 2.0, 0.1, 10.0, "m/s",
+             "horizontal speed of RTL, reposition and model-based mission legs"),
     ParamDef("MPC_Z_VEL_MAX_UP", F, 1.5, 0.1, 5.0, "m/s", "climb speed of takeoff and RTL"),
     ParamDef("MPC_LAND_SPEED", F, 0.7, 0.1, 3.0, "m/s", "descent speed of land and RTL"),
     ParamDef("RTL_RETURN_ALT", F, 3.0, 0.5, 100.0, "m", "minimum altitude above home for the RTL return leg"),
     ParamDef("COM_DISARM_LAND", F, 2.0, -1.0, 60.0, "s", "disarm this long after landing; negative: never"),
-    ParamDef("HX_SIM_SPEED", F, 1.0, 0.0, 1000.0, "x", "simulation speed as a real-time factor; 0 = as fast as possible"),
-    ParamDef("HX_MIS_LOOP", I, 0, 0, 1, "bool", "1: an uploaded mission loops like a race track (never completes)"),
-    ParamDef("HX_MIS_END", I, 0, 0, 2, "enum", "after the last waypoint, unless the mission says: 0 hold, 1 land, 2 RTL"),
-    ParamDef("HX_PILOT", I, 0, 0, 2, "enum", "who flies missions: 0 auto, 1 the ONNX policy, 2 the model-based controller"),
+    ParamDef("HX_SIM_SPEED", F, 1.0, 0.0, 1000.0, "x",
+             "simulation speed as a real-time factor; 0 = as fast as possible"),
+    ParamDef("HX_MIS_LOOP", I, 0, 0, 1, "bool", "1: a mission repeats like a race track (never completes)"),
+    ParamDef("HX_MIS_END", I, 0, 0, 2, "enum",
+             "after the last waypoint, unless the mission says: 0 hold, 1 land, 2 RTL"),
+    ParamDef("HX_PILOT", I, 0, 0, 2, "enum",
+             "who flies missions: 0 auto, 1 the ONNX policy, 2 the model-based controller"),
     ParamDef("HX_PF_TIME", F, 3.0, 0.5, 30.0, "s", "simulated seconds of the policy's preflight check"),
-    ParamDef("HX_WORLD_RAD", F, 500.0, 5.0, 10000.0, "m", "horizontal world radius around home; beyond it the flight is terminated"),
-    ParamDef("HX_WORLD_ALT", F, 300.0, 5.0, 5000.0, "m", "world ceiling above home; above it the flight is terminated"),
+    ParamDef("HX_WORLD_RAD", F, 500.0, 5.0, 10000.0, "m",
+             "horizontal world radius around home; beyond it the flight is terminated"),
+    ParamDef("HX_WORLD_ALT", F, 300.0, 5.0, 5000.0, "m",
+             "world ceiling above home; above it the flight is terminated"),
 )
 
 #: names of earlier hexsitl versions, accepted in persisted files (and translated on load)
@@ -173,6 +180,8 @@ class ParamStore:
         """Write all values to the TOML file atomically (temporary file + rename)."""
         import tomli_w
 
+        if self.path is None:
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".tmp")
         tmp.write_text(tomli_w.dumps(dict(self._values)), encoding="utf-8")

@@ -12,8 +12,9 @@ The `HX_PILOT` parameter picks the rule (`PilotMode`):
   spacing (+10 %), the turn between gate k-1's and gate k's heading at most the track's largest
   (+15 deg), gate k's height within the track's heights (+-0.5 m), its size at least the
   track's smallest, and, for a policy trained on a looping track, there is a gate after it (the
-  last gate of a mission flown once is model-based: its observation has no next gate). A policy without a track in its metadata, or one that failed its preflight
-  check, flies nothing in AUTO.
+  last gate of a mission flown once is model-based: its observation has no next gate). A
+  policy without a track in its metadata, or one that failed its preflight check, flies
+  nothing in AUTO.
 
 A leg plan is a tuple of `Pilot`, one per gate, made once per mission (and when the
 parameter or the preflight verdict changes), so the control loop only indexes it.
@@ -77,7 +78,7 @@ class Envelope:
     loops: bool  # the training track loops: every observation it saw had a next gate
 
     @classmethod
-    def of(cls, track) -> "Envelope":
+    def of(cls, track) -> Envelope:
         h = -track.gate_positions[:, 2]
         return cls(max_spacing=float(_spacings(track).max()) * SPACING_MARGIN,
                    max_turn=float(_turns(track).max()) + TURN_MARGIN,

@@ -14,7 +14,7 @@ def status_text(server) -> str:
     state = "TERMINATED" if v.terminated else ("armed" if v.armed else "disarmed")
     speed = server.params["HX_SIM_SPEED"]
     pace = "max" if speed <= 0 else f"{speed:g}x"
-    pilot = "" if v.flying is None else f" ({v.flying.value})"
+    pilot = "" if v.flying_now is None else f" ({v.flying_now.value})"
     text = (f"t {v.time:7.1f} s  {v.mode.label:<7}{pilot} {state:<8} alt {-pos[2] + 0.0:6.2f} m  "
             f"gates {gates:3d}  peers {peers}  speed {pace}")
     if server.handler_errors:

@@ -25,7 +25,7 @@ from hexsitl.sitl.events import GateReached, StatusText
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground import euler_to_quat, inside, ramp, rest_on_ground
 from hexsitl.sitl.model_leg import ModelLeg
-from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Severity
+from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Phase, Severity
 from hexsitl.sitl.pilots import Pilot, PilotMode, plan_legs
 
 MIN_HOLD_ALTITUDE = 0.5  # m: a hold entered in the air stays at least this high
@@ -41,7 +41,8 @@ ENTRY_SETTLED = 0.05
 #: s within ARRIVED of the entry point after which the policy takes over even if not that still
 ENTRY_PATIENCE = 3.0
 #: phases of Mission mode in which the gate tracker follows the body
-MISSION_PHASES = ("approach", "policy", "model leg")
+MISSION_PHASES = frozenset({Phase.APPROACH, Phase.POLICY, Phase.MODEL_LEG})
+_FLYING = {Phase.POLICY: Pilot.POLICY, Phase.APPROACH: Pilot.MODEL, Phase.MODEL_LEG: Pilot.MODEL}
 #: HX_MIS_END values
 END_ACTIONS = ("hold", "land", "rtl")
 
@@ -83,7 +84,7 @@ class Vehicle:
     def reset(self) -> None:
         """Boot state: at rest on the ground at home, disarmed, Hold."""
         self.state = np.array(self.sim.initial_state()[0], dtype=float)
-        self.armed, self.mode, self.phase, self.terminated = False, FlightMode.HOLD, "idle", None
+        self.armed, self.mode, self.phase, self.terminated = False, FlightMode.HOLD, Phase.IDLE, None
         self.landed = self.on_ground = True
         self.ground_time = self.landed_time = self.yaw_sp = self.arrived_time = 0.0
         self.commands = np.zeros(self.n)
@@ -110,9 +111,9 @@ class Vehicle:
     def landed_state(self) -> LandedState:
         if self.landed:
             return LandedState.ON_GROUND
-        if self.mode is FlightMode.TAKEOFF or self.phase == "takeoff":
+        if self.mode is FlightMode.TAKEOFF or self.phase is Phase.TAKEOFF:
             return LandedState.TAKEOFF
-        if self.phase == "land":
+        if self.phase is Phase.LAND:
             return LandedState.LANDING
         return LandedState.IN_AIR
 
@@ -186,7 +187,7 @@ class Vehicle:
             self._say(Severity.WARNING, "disarming refused: in the air (force with 21196)")
             return CommandResult.DENIED
         self.armed = False
-        self.mode, self.phase = FlightMode.HOLD, "idle"
+        self.mode, self.phase = FlightMode.HOLD, Phase.IDLE
         self._say(Severity.INFO, "disarmed")
         return CommandResult.ACCEPTED
 
@@ -200,7 +201,7 @@ class Vehicle:
             self.mode = FlightMode.TAKEOFF
             return CommandResult.DENIED if self.terminated else CommandResult.ACCEPTED
         pos = self.kin[0]
-        self.mode, self.phase = FlightMode.TAKEOFF, "takeoff"
+        self.mode, self.phase = FlightMode.TAKEOFF, Phase.TAKEOFF
         self._start_ramp(np.array([pos[0], pos[1], -altitude]))
         self.landed = False
         return CommandResult.ACCEPTED
@@ -209,9 +210,9 @@ class Vehicle:
         """Hold where the vehicle is (or fly to `goal` (3,) NED and hold there)."""
         self.mode = FlightMode.HOLD
         if self.landed:
-            self.phase = "idle"
+            self.phase = Phase.IDLE
             return CommandResult.ACCEPTED if goal is None else CommandResult.DENIED
-        self.phase = "hold"
+        self.phase = Phase.HOLD
         pos = self.kin[0] if goal is None else np.asarray(goal, dtype=float)
         target = np.array([pos[0], pos[1], min(pos[2], -MIN_HOLD_ALTITUDE)])
         if goal is None:
@@ -222,17 +223,17 @@ class Vehicle:
 
     def land(self) -> CommandResult:
         """Descend at MPC_LAND_SPEED where the vehicle is (the setpoint goes 1 m below the ground)."""
-        return self._auto(FlightMode.LAND, "land", lambda p: np.array([p[0], p[1], 1.0]))
+        return self._auto(FlightMode.LAND, Phase.LAND, lambda p: np.array([p[0], p[1], 1.0]))
 
     def rtl(self) -> CommandResult:
         """Climb to at least RTL_RETURN_ALT, fly home at MPC_XY_CRUISE, land."""
-        return self._auto(FlightMode.RTL, "rtl climb",
+        return self._auto(FlightMode.RTL, Phase.RTL_CLIMB,
                           lambda p: np.array([p[0], p[1], min(p[2], -self.params["RTL_RETURN_ALT"])]))
 
     def _auto(self, mode: FlightMode, phase: str, goal) -> CommandResult:
         self.mode = mode
         if self.landed:
-            self.phase = "idle"
+            self.phase = Phase.IDLE
         else:
             self.phase = phase
             self._start_ramp(goal(self.kin[0]))
@@ -257,9 +258,9 @@ class Vehicle:
         self.mission_state = "active"
         self.plan, self.flying = None, None
         if not self.armed:
-            self.phase = "idle"
+            self.phase = Phase.IDLE
         elif self.landed:
-            self.phase = "takeoff"
+            self.phase = Phase.TAKEOFF
             pos = self.kin[0]
             self._start_ramp(np.array([pos[0], pos[1], -self.params["MIS_TAKEOFF_ALT"]]))
             self.landed = False
@@ -352,7 +353,7 @@ class Vehicle:
 
     def _follow(self) -> np.ndarray:
         p = self.params
-        if self.phase == "land":  # descend where the body is: brake, do not fly back over the ground
+        if self.phase is Phase.LAND:  # descend where the body is: brake, do not fly back over the ground
             self.goal[:2] = self.setpoint[:2] = self.state[0:2]
         self.setpoint = ramp(self.setpoint, self.goal, self.dt, p["MPC_XY_CRUISE"], p["MPC_Z_VEL_MAX_UP"],
                              p["MPC_LAND_SPEED"])
@@ -421,31 +422,31 @@ class Vehicle:
             self.leg = ModelLeg(self.mission.track, k)
             if from_policy or self.phase not in MISSION_PHASES:
                 self._start_ramp(self.leg.goal(self.kin[0]))
-            self.phase = "model leg"
+            self.phase = Phase.MODEL_LEG
             return
         self.leg = None
         if from_policy:
             return
         pos, entry = self.kin[0], self.entry_point()
         if np.linalg.norm(pos - entry) <= ENTRY_SETTLED and np.linalg.norm(self.state[3:6]) < ENTRY_SETTLED:
-            self.phase = "policy"
+            self.phase = Phase.POLICY
         else:
-            self.phase = "approach"
+            self.phase = Phase.APPROACH
             self.arrived_time = 0.0
             self._start_ramp(entry)
 
     def _command(self) -> np.ndarray:
         if not self.armed:
             return np.zeros(self.n)
-        if self.landed or self.phase == "idle":
+        if self.landed or self.phase is Phase.IDLE:
             return self.idle.copy()
-        if self.phase == "policy":
+        if self.phase is Phase.POLICY:
             u = self.pilot.act(self.state, self.mission.track, self.tracker.target)
             if np.all(np.isfinite(u)):
                 return u
             self._say(Severity.ERROR, "policy output not finite: holding")
             self.hold()
-        elif self.phase == "model leg":
+        elif self.phase is Phase.MODEL_LEG:
             self.goal = self.leg.goal(self.state[0:3])
         return self._follow()
 
@@ -465,34 +466,40 @@ class Vehicle:
 
     def _transitions(self) -> None:
         phase, pos = self.phase, self.state[0:3]
-        if phase == "takeoff" and self._arrived():
+        if phase is Phase.TAKEOFF and self._arrived():
             if self.mode is FlightMode.MISSION:
                 self._enter_mission_flight()
             else:
-                self.mode, self.phase = FlightMode.HOLD, "hold"
+                self.mode, self.phase = FlightMode.HOLD, Phase.HOLD
         elif phase in MISSION_PHASES:
             self._mission_step(pos)
-            if (self.phase == "approach" and self._arrived() and (self._settled() or self._impatient())):
+            if (self.phase is Phase.APPROACH and self._arrived() and (self._settled() or self._impatient())):
                 if not self._settled():
                     self._say(Severity.WARNING, f"not settled at the entry point after {ENTRY_PATIENCE:g} s: "
                                                 "handing over anyway")
-                self.phase = "policy"
-        elif phase == "rtl climb" and self._arrived():
-            self.phase = "rtl return"
+                self.phase = Phase.POLICY
+        elif phase is Phase.RTL_CLIMB and self._arrived():
+            self.phase = Phase.RTL_RETURN
             self._start_ramp(np.array([0.0, 0.0, self.goal[2]]))
-        elif phase == "rtl return" and self._arrived():
-            self.phase = "land"
+        elif phase is Phase.RTL_RETURN and self._arrived():
+            self.phase = Phase.LAND
             self._start_ramp(np.array([pos[0], pos[1], 1.0]))
-        elif phase == "land" and self.ground_time >= TOUCHDOWN_TIME:
-            self.phase, self.landed, self.landed_time = "idle", True, 0.0
+        elif phase is Phase.LAND and self.ground_time >= TOUCHDOWN_TIME:
+            self.phase, self.landed, self.landed_time = Phase.IDLE, True, 0.0
             self._say(Severity.INFO, "landed")
         if not self.armed and not self.landed and self.ground_time >= TOUCHDOWN_TIME:
-            self.landed, self.phase = True, "idle"
+            self.landed, self.phase = True, Phase.IDLE
         if self.landed and self.armed:
             self.landed_time += self.dt
             delay = self.params["COM_DISARM_LAND"]
             if self.mode in (FlightMode.LAND, FlightMode.RTL) and delay >= 0 and self.landed_time >= delay:
                 self.disarm()
+
+    @property
+    def flying_now(self):
+        """The Pilot flying the vehicle in Mission right now (the PositionController also flies
+        the approach to a policy leg), or None outside a mission flight."""
+        return _FLYING.get(self.phase)
 
     def _mission_step(self, pos) -> None:
         """Gate passing in every mission phase (the tracker sees each step, as the env's rule does)."""
@@ -506,9 +513,9 @@ class Vehicle:
             self._say(Severity.INFO, f"mission complete: {end}")
             self.flying, self.leg = None, None
             {"land": self.land, "rtl": self.rtl}.get(end, self.hold)()
-        elif self.phase != "approach" and not inside(pos, track.bounds_min, track.bounds_max):
+        elif self.phase is not Phase.APPROACH and not inside(pos, track.bounds_min, track.bounds_max):
             self._say(Severity.WARNING, "left the mission area: holding")
             self.flying, self.leg = None, None
             self.hold()
         elif gate is not None:
-            self._start_leg(from_policy=self.phase == "policy")
+            self._start_leg(from_policy=self.phase is Phase.POLICY)
