@@ -222,11 +222,19 @@ def reward_figure(curves, title: str):
     ax.set_xlabel("env steps")
     ax.set_ylabel("episode return")
     ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
-    head = title + (f" (mean smoothed return: {', '.join(ends)})" if ends else "")
-    ax.set_title(f"{head}\n{_smoothing(windows, getattr(curves, 'window', None))}", fontsize=10)
+    lines = [title] + ([f"mean smoothed return: {', '.join(ends)}"] if ends else [])
+    lines += _smoothing(windows, getattr(curves, "window", None)).split("\n")
+    ax.set_title("\n".join(_wrap(line, 100) for line in lines), fontsize=10)
     ax.grid(True, linewidth=0.3, alpha=0.5)
     ax.legend(fontsize=8, loc="best")
     return fig
+
+
+def _wrap(text: str, width: int) -> str:
+    """Text wrapped at spaces to lines of at most `width` characters."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)) or text
 
 
 def _training_name(key: str) -> str:
