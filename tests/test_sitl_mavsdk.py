@@ -159,8 +159,8 @@ def test_mavsdk_undertrained_policy_refused_then_flown_model_based(tmp_path):
 
     (refused, armed, texts, flow), err = asyncio.run(_session(UNDERTRAINED, body, ["--log", str(log)]))
     assert refused is not None and refused.name in ("COMMAND_DENIED", "FAILED") and armed is False
-    assert any(t.startswith("arming refused, preflight: ") for t in texts), texts
-    assert any(t.startswith("preflight: ") and t.endswith("model-based flies") for t in texts), texts
+    assert any(t.startswith("arm refused, preflight: ") for t in texts), texts
+    assert any(t.startswith("preflight: ") and t.endswith("; model flies") for t in texts), texts
     _check_flow(flow, items)
     assert _pilots(log) == {"model-based"}
     assert "handler errors 0" in err

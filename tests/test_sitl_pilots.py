@@ -61,6 +61,7 @@ def fly(v, seconds, until):
             if isinstance(e, GateReached):
                 reached.append(e.seq)
             elif isinstance(e, StatusText):
+                assert len(e.text) <= 50, e.text  # one STATUSTEXT, not cut
                 texts.append(e.text)
         v.events.clear()
         if until(v):
@@ -86,7 +87,7 @@ def test_plan_legs_rules():
     # flown once, its last leg has no next gate, which the looping policy never saw
     once = dataclasses.replace(turned, loop=False)
     plan = plan_legs(PilotMode.AUTO, once, own, False, True)
-    assert plan.pilots == (Pilot.POLICY,) * 3 + (Pilot.MODEL,) and "no next gate" in plan.reasons[3]
+    assert plan.pilots == (Pilot.POLICY,) * 3 + (Pilot.MODEL,) and plan.reasons[3] == "no gate after it"
     assert plan_legs(PilotMode.AUTO, own, own, True, False).pilots == (Pilot.MODEL,) * 4  # unfit policy
     assert plan_legs(PilotMode.MODEL, own, own, True, True).pilots == (Pilot.MODEL,) * 4
     assert plan_legs(PilotMode.POLICY, square, own, False, False).pilots == (Pilot.POLICY,) * 4
@@ -111,7 +112,7 @@ def test_undertrained_policy_refused_at_arming_in_policy_mode():
     v = vehicle(UNDERTRAINED, mission=Mission.from_track(load_track("circle"), HOME), HX_PILOT=1)
     assert v.arm() is CommandResult.DENIED and not v.armed
     text = [e for e in v.events if isinstance(e, StatusText)]
-    assert text[-1].severity is Severity.CRITICAL and text[-1].text.startswith("arming refused, preflight: ")
+    assert text[-1].severity is Severity.CRITICAL and text[-1].text.startswith("arm refused, preflight: ")
     assert len(text[-1].text) <= 50  # one STATUSTEXT
     # model-based mode arms without running it
     v.params.set("HX_PILOT", 2)
@@ -170,7 +171,7 @@ def test_mixed_mission_policy_then_model_based():
     assert done and reached == [0, 1, 2, 3]
     assert "pilot auto: 3 of 4 legs policy" in texts
     legs = [t for t in texts if t.startswith("leg ")]
-    assert legs == ["leg 0: policy", "leg 3: model-based, last gate: no next gate (trained on a loop)"]
+    assert legs == ["leg 0: policy", "leg 3: model-based, no gate after it"]
     assert v.preflight.ok and v.mode is FlightMode.HOLD
 
 

@@ -100,7 +100,7 @@ class Envelope:
         if not self.min_height <= height <= self.max_height:
             return f"gate {k} at {height:.1f} m, not {self.min_height:.1f}-{self.max_height:.1f}"
         if self.loops and not track.loop and k == n - 1:
-            return "last gate: no next gate (trained on a loop)"
+            return "no gate after it"
         if track.gate_sizes[k] < self.min_size:
             return f"gate {k} {track.gate_sizes[k]:.1f} m wide < {self.min_size:.1f}"
         return None

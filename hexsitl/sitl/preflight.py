@@ -42,7 +42,7 @@ def check_policy(pilot, airframe, config, controller, track, seconds: float) -> 
     from hexsitl.simulator import Simulator
 
     if track is None:
-        return PreflightResult(False, "the policy's metadata has no track to check it on", 0.0, 0)
+        return PreflightResult(False, "no track to fly", 0.0, 0)
     sim = Simulator(airframe, config)
     lo, hi = EnvConfig().bounds(track)
     state = start_state(controller, track)
@@ -53,7 +53,7 @@ def check_policy(pilot, airframe, config, controller, track, seconds: float) -> 
     for i in range(steps):
         u = pilot.act(state, track, tracker.target)
         if not np.all(np.isfinite(u)):
-            return PreflightResult(False, f"non-finite command at {i * dt:.2f} s", i * dt, tracker.passed)
+            return PreflightResult(False, f"NaN command at {i * dt:.2f} s", i * dt, tracker.passed)
         state = np.asarray(sim.step(state[None], u[None])[0], dtype=float)
         t = (i + 1) * dt
         if not np.all(np.isfinite(state)) or bool(np.any(getattr(sim, "invalid", False))):

@@ -168,10 +168,10 @@ class Vehicle:
         if self.pilot is not None and self.pilot_mode is not PilotMode.MODEL:
             check = self.preflight_check()
             if not check.ok and self.pilot_mode is PilotMode.POLICY:
-                self._say(Severity.CRITICAL, f"arming refused, preflight: {check.reason}")
+                self._say(Severity.CRITICAL, f"arm refused, preflight: {check.reason}")
                 return CommandResult.DENIED
             if not check.ok:
-                self._say(Severity.WARNING, f"preflight: {check.reason}; model-based flies")
+                self._say(Severity.WARNING, f"preflight: {check.reason}; model flies")
         self.armed = True
         self._say(Severity.INFO, "armed")
         if self.mode is FlightMode.TAKEOFF:
@@ -475,8 +475,7 @@ class Vehicle:
             self._mission_step(pos)
             if (self.phase is Phase.APPROACH and self._arrived() and (self._settled() or self._impatient())):
                 if not self._settled():
-                    self._say(Severity.WARNING, f"not settled at the entry point after {ENTRY_PATIENCE:g} s: "
-                                                "handing over anyway")
+                    self._say(Severity.WARNING, f"not settled after {ENTRY_PATIENCE:g} s: handing over anyway")
                 self.phase = Phase.POLICY
         elif phase is Phase.RTL_CLIMB and self._arrived():
             self.phase = Phase.RTL_RETURN
