@@ -55,7 +55,8 @@ def learning_figure(data: dict):
         g = [0] + [c[2] for c in cps]
         ax_t.plot(t, g, marker="o", ms=3, label=f"seed {run['seed']}")
         ax_s.plot(s, g, marker="o", ms=3)
-    ref = PUBLIC_CODE.get(data["track"]) if data.get("physics") == "paper" and data.get("model") == "hexacopter" else None
+    peer = data.get("physics") == "paper" and data.get("model") == "hexacopter"
+    ref = PUBLIC_CODE.get(data["track"]) if peer else None
     if ref:
         ax_s.plot([r[0] / 1e6 for r in ref], [r[2] for r in ref], "k--", marker="s", ms=3,
                   label="public code (docs/conventions.md)")

@@ -119,7 +119,7 @@ def _draw_view(ax, airframe: Airframe, view, title: str) -> None:
 
     ts = np.linspace(0.0, 2.0 * np.pi, 73)
     arrows = []
-    for i, (r, d, s) in enumerate(zip(airframe.motor_positions, airframe.motor_axes, airframe.spin)):
+    for r, d, s in zip(airframe.motor_positions, airframe.motor_axes, airframe.spin):
         colour = SPIN_COLOURS[float(s)]
         # arm: rod from the core centre to the motor
         ax.plot(*proj(np.stack([np.zeros(3), r])).T, color=_ARM_COLOUR, linewidth=2.5,

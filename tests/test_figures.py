@@ -14,19 +14,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.genome import standard_genome
+from hexsitl.models.plot import describe, draw_airframe
+from hexsitl.tracks import list_tracks, load_track
+from hexsitl.tracks.plot import _gate_labels, _gate_order, _segments_distance, plot_track
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.lines import Line2D
 
-from hexsitl.models.airframe import Airframe
-from hexsitl.models.genome import standard_genome
-from hexsitl.models.plot import describe, draw_airframe
 from hexsitl.reports import curves as C
 from hexsitl.reports import figures as F
 from hexsitl.reports.data import GenerationSeries
 from hexsitl.reports.stats import t_band
-from hexsitl.tracks import list_tracks, load_track
-from hexsitl.tracks.plot import _gate_labels, _gate_order, _segments_distance, plot_track
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -172,7 +172,8 @@ def test_a_short_training_is_left_out_of_the_mean_and_drawn_on_its_own():
     assert any(lab.startswith("best body: its training in the run, 2e+05 env steps") and "not in the mean" in lab
                for lab in labels)
     title = ax.get_title()
-    assert "sliding median over 20 to 40 episodes" in title and "dynamics_window (or --window) of 1000 episodes" in title
+    assert "sliding median over 20 to 40 episodes" in title
+    assert "dynamics_window (or --window) of 1000 episodes" in title
     assert "best body ends at" in title and "baseline ends at" in title
     _legends_match_data(fig)
     _inside_figure(fig)
@@ -281,8 +282,9 @@ def test_flown_path_that_climbs_out_at_the_start_is_visible_in_the_height_strip(
 
 
 def test_evaluate_png_title_states_the_result(tmp_path, monkeypatch):
-    import hexsitl.learning as learning
     from hexsitl.cli.main import cli
+
+    import hexsitl.learning as learning
     from hexsitl.learning.evaluate import EvalResult
 
     track = load_track("circle")
