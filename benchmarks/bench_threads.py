@@ -1,9 +1,11 @@
 """PPO training throughput at 1 and 2 torch threads, on the machine as it is and beside a CPU hog.
 
-    python benchmarks/bench_threads.py [--steps 500000] [--repeats 1] [--json]
+    python benchmarks/bench_threads.py [--seconds 20] [--repeats 1] [--json]
 
 Each measurement is one training (paper physics, hexacopter, circle, TrainConfig's defaults
-otherwise) of --steps env steps; env-steps/s counts PPO updates too (SB3's learn time). "hog"
+otherwise) with a wall-clock budget of --seconds (it ends after the rollout and update running
+at the budget, so a collapsed training can overrun); env-steps/s counts PPO updates too (SB3's
+learn time). About 2 minutes in all at the default. "hog"
 runs one extra busy process (a Python spin loop) for the whole training. Before each training
 the script samples the other processes' load (`busy_cores`) and notes what `threads = "auto"`
 would pick then. Order per repeat: 1 and 2 threads without the hog, then both with it.
@@ -20,16 +22,16 @@ import tempfile
 import time
 
 
-def one_training(threads: int, steps: int) -> float:
+def one_training(threads: int, seconds: float) -> float:
     from hexsitl.learning import TrainConfig, train
 
-    config = TrainConfig(steps=steps, physics="paper", threads=threads)
+    config = TrainConfig(steps=None, minutes=seconds / 60.0, physics="paper", threads=threads)
     with tempfile.TemporaryDirectory() as d:
         result = train("hexacopter", "circle", config, d)
     return result.steps / result.seconds
 
 
-def measure(threads: int, steps: int, hog: bool) -> dict:
+def measure(threads: int, seconds: float, hog: bool) -> dict:
     from hexsitl.learning.config import auto_threads, busy_cores
 
     busy = busy_cores(0.5)
@@ -37,7 +39,7 @@ def measure(threads: int, steps: int, hog: bool) -> dict:
     try:
         if spinner is not None:
             time.sleep(0.5)  # let it take its core
-        rate = one_training(threads, steps)
+        rate = one_training(threads, seconds)
     finally:
         if spinner is not None:
             spinner.kill()
@@ -49,16 +51,16 @@ def measure(threads: int, steps: int, hog: bool) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--steps", type=int, default=500_000)
+    ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    one_training(1, 40_000)  # warm-up: builds or loads the compiled libraries
+    one_training(1, 1.0)  # warm-up: builds or loads the compiled libraries
     rows = []
     for repeat in range(args.repeats):
         for hog in (False, True):
             for threads in (1, 2):
-                rows.append({"repeat": repeat, **measure(threads, args.steps, hog)})
+                rows.append({"repeat": repeat, **measure(threads, args.seconds, hog)})
                 if not args.json:
                     r = rows[-1]
                     print(f"repeat {repeat}  {'hog ' if hog else 'none'}  {threads} thread(s)  "
