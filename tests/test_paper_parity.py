@@ -105,7 +105,8 @@ def public_allocation(genome, cg):
 def public_rhs(x, u, mass, inertia, bf, bm):
     phi, theta, psi = x[6:9]
     p, q, r = x[9:12]
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
     rot = (np.array([[cp, -sp, 0], [sp, cp, 0], [0, 0, 1]]) @ np.array([[ct, 0, st], [0, 1, 0], [-st, 0, ct]])
            @ np.array([[1, 0, 0], [0, cf, -sf], [0, sf, cf]]))
     acc = (rot @ (bf @ u) + np.array([0.0, 0.0, G * mass])) / mass
@@ -174,7 +175,8 @@ def fly(bodies, x0s, commands):
 
 def test_mass_cg_allocation_and_inertia_match_the_public_model(cases):
     rng = np.random.default_rng(5)
-    bodies = [c[0] for c in cases] + [Airframe.from_genome(random_genome(rng, n)) for n in (3, 4, 5, 7, 8) for _ in range(2)]
+    others = [Airframe.from_genome(random_genome(rng, n)) for n in (3, 4, 5, 7, 8) for _ in range(2)]
+    bodies = [c[0] for c in cases] + others
     for body in bodies:
         mass, cg, inertia = public_mass_model(body.genome)
         assert body.mass == pytest.approx(mass, rel=1e-14)
@@ -183,8 +185,9 @@ def test_mass_cg_allocation_and_inertia_match_the_public_model(cases):
         np.testing.assert_allclose(body.allocation, np.vstack([bf, bm]), rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(body.paper_inertia, inertia, rtol=0, atol=1e-12 * np.abs(inertia).max())
         np.testing.assert_allclose(body_inertia(body, PAPER), public_flight_inertia(inertia), rtol=0, atol=1e-14)
-        np.testing.assert_allclose(Simulator(body, PAPER).params[0, ParamLayout(body.n_rotors).slices()["inertia_inv"]].reshape(3, 3),
-                                   np.linalg.inv(public_flight_inertia(inertia)), rtol=1e-12, atol=0)
+        row = Simulator(body, PAPER).params[0]
+        inv = row[ParamLayout(body.n_rotors).slices()["inertia_inv"]].reshape(3, 3)
+        np.testing.assert_allclose(inv, np.linalg.inv(public_flight_inertia(inertia)), rtol=1e-12, atol=0)
 
 
 def test_paper_trajectories_match_the_public_model_over_one_second(cases):
@@ -207,7 +210,8 @@ def test_realistic_keeps_the_full_tensor(cases):
     realistic = PhysicsConfig(physics="realistic")
     full = body_inertia(body, realistic)
     np.testing.assert_array_equal(full, body.inertia)
-    np.testing.assert_array_equal(Simulator(body, realistic).params[0, ParamLayout(body.n_rotors).slices()["inertia"]].reshape(3, 3), body.inertia)
+    row = Simulator(body, realistic).params[0]
+    np.testing.assert_array_equal(row[ParamLayout(body.n_rotors).slices()["inertia"]].reshape(3, 3), body.inertia)
     _, _, with_products = public_mass_model(body.genome, rod_products=True)
     np.testing.assert_allclose(full, with_products, rtol=0, atol=1e-12 * np.abs(full).max())
     rods = full - body.paper_inertia  # exactly the rods' own products of inertia
