@@ -56,18 +56,20 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def auto_threads(busy: float | None = None, cores: int | None = None) -> int:
+def auto_threads(busy: float | None = None, cores: int | None = None, online: int | None = None) -> int:
     """The torch thread count for `threads = "auto"`: the free cores, 1 to AUTO_MAX_THREADS.
 
-    free = cores - busy (cores: this process's usable cores; busy: `busy_cores()`), a core
-    counting when at least FREE_CORE_IDLE of it is idle. One thread whenever the machine is
+    free = min(cores, online - busy) (cores: this process's usable cores; online: the
+    machine's, `os.cpu_count()`; busy: `busy_cores()`), a core counting when at least
+    FREE_CORE_IDLE of it is idle. One thread whenever the machine is
     busy: two OpenMP threads that share a core with another process spin and collapse (8k
     env-steps/s against 24k at one thread, docs/learning.md), while on free cores they gain
     about 1.6x in the update.
     """
     cores = usable_cores() if cores is None else int(cores)
     busy = busy_cores() if busy is None else float(busy)
-    free = min(cores, (os.cpu_count() or cores) - busy)
+    online = (os.cpu_count() or cores) if online is None else int(online)
+    free = min(cores, online - busy)
     return max(1, min(AUTO_MAX_THREADS, cores, math.floor(free + (1.0 - FREE_CORE_IDLE) + 1e-9)))
 
 
