@@ -8,8 +8,9 @@ Two inertia models share everything but one term (docs/physics.md, "Two inertia 
   (its products of inertia are dropped; the rod's parallel-axis term is kept whole, as are the
   core's and the motors'). Paper physics uses it. (The public code's clean-ups afterwards --
   entries below 1e-12 set to zero, symmetrisation, a lift for non-positive eigenvalues -- touch
-  only round-off on these bodies and are not repeated.) The two agree exactly when the dropped rod products cancel over
-  the arms (the standard hexacopter: up to round-off) and differ on asymmetric bodies.
+  only round-off on these bodies and are not repeated.) The two agree when the dropped rod
+  products cancel over the arms (the standard hexacopter: up to round-off) and differ on
+  asymmetric bodies.
 """
 
 from __future__ import annotations
