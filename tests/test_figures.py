@@ -173,7 +173,7 @@ def test_a_short_training_is_left_out_of_the_mean_and_drawn_on_its_own():
                for lab in labels)
     title = ax.get_title()
     assert "sliding median over 20 to 40 episodes" in title
-    assert "dynamics_window (or --window) of 1000 episodes" in title
+    assert "the 1000-episode window (dynamics_window or --window)" in title
     assert "best body ends at" in title and "baseline ends at" in title
     _legends_match_data(fig)
     _inside_figure(fig)
@@ -182,7 +182,7 @@ def test_a_short_training_is_left_out_of_the_mean_and_drawn_on_its_own():
 def test_smoothing_subtitle_explains_every_window():
     assert "(the run's dynamics_window, or the report's --window)" in F._smoothing([50], 50)
     text = F._smoothing([9, 12, 31], 1000)
-    assert "9 to 31 episodes" in text and "a tenth of the episodes of a training with fewer than 10000" in text
+    assert "9 to 31 episodes" in text and "1000-episode window" in text and "at most a tenth of each training" in text
 
 
 # ---- comparison and verdict box plots, radar --------------------------------------------------------

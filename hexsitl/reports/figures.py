@@ -254,8 +254,7 @@ def _smoothing(windows, asked: int | None = None) -> str:
     elif windows == [asked]:
         why = "the run's dynamics_window, or the report's --window"
     else:
-        why = (f"the run's dynamics_window (or --window) of {asked} episodes, cut to a tenth of the "
-               f"episodes of a training with fewer than {10 * asked}")
+        why = f"the {asked}-episode window (dynamics_window or --window), at most a tenth of each training"
     return f"dots: episode returns; thin lines: each training's centred sliding median over {span}\n({why})"
 
 
