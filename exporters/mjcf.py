@@ -41,7 +41,7 @@ import numpy as np
 from hexsitl.errors import ConfigError, ExportError, FileFormatError, require
 from hexsitl.exporters import mjcf_frames as frames
 from hexsitl.models.airframe import GRAVITY, Airframe
-from hexsitl.models.dynamics import Physics, PhysicsConfig
+from hexsitl.models.dynamics import Physics, PhysicsConfig, body_inertia
 from hexsitl.models.massmodel import CORE_SIZE
 
 #: what the MJCF cannot express of realistic physics (also written into the file's header)
@@ -263,7 +263,7 @@ def _add_assets(root):
 def _add_body(world, airframe, config, table, pos, quat):
     body = _sub(world, "body", name="drone", pos=_vec(pos), quat=_vec(quat))
     _sub(body, "freejoint", name="root")
-    inertia = frames.tensor(airframe.inertia_for(config.physics.clamp))
+    inertia = frames.tensor(body_inertia(airframe, config.physics))  # paper: the public inertia model
     _sub(body, "inertial", pos="0 0 0", mass=_num(airframe.mass),
          fullinertia=_vec([inertia[0, 0], inertia[1, 1], inertia[2, 2],
                            inertia[0, 1], inertia[0, 2], inertia[1, 2]]))

@@ -30,7 +30,7 @@ from hexsitl.exporters.mjcf import (  # noqa: E402
     start_state,
 )
 from hexsitl.models.airframe import Airframe  # noqa: E402
-from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
+from hexsitl.models.dynamics import PhysicsConfig, body_inertia  # noqa: E402
 from hexsitl.models.genome import random_genome  # noqa: E402
 from hexsitl.models.hover import hover, hover_feasible  # noqa: E402
 from hexsitl.simulator import Simulator  # noqa: E402
@@ -97,7 +97,7 @@ def test_mass_cg_inertia_exact(bodies, physics):
         # the body frame origin is the CG; the core centre (hexsitl's geometry origin) sits at -cg
         np.testing.assert_allclose(model.body_ipos[b], 0.0, atol=1e-12)
         np.testing.assert_allclose(-frames.vector(model.site("core").pos), airframe.cg, atol=1e-9)
-        expected = frames.tensor(airframe.inertia_for(config.clamp))  # paper: the 0.01 clamp
+        expected = frames.tensor(body_inertia(airframe, config))  # paper: public inertia model, 0.01 clamp
         np.testing.assert_allclose(inertia_of(model, b), expected, atol=1e-9)
         for i in range(airframe.n_rotors):
             site = model.site(f"rotor{i}")
