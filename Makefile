@@ -1,7 +1,9 @@
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-export OMP_NUM_THREADS ?= 2
+# torch and BLAS: one thread unless asked (two spinning OpenMP threads collapse on a shared core);
+# `hexsitl train --threads auto` picks its own count, and the C side does not read this.
+export OMP_NUM_THREADS ?= 1
 
 .PHONY: install demo test bench clean
 
