@@ -62,6 +62,9 @@ def _dt() -> float:
 def _outcome(result) -> str:
     """The flight's result in words, for the figure's title."""
     seconds = result.steps * _dt()
-    end = f"crashed ({result.crash.replace('_', ' ')})" if result.crashed else result.crash.replace("_", " ")
+    words = {"timeout": "no crash (the 12 s flight ran out)", "finished": "no crash, finished the track",
+             "nonfinite": "non-finite state", "none": "no crash"}
+    reason = words.get(result.crash, result.crash.replace("_", " "))
+    end = f"crashed ({reason})" if result.crashed else reason
     lap = "" if result.lap_time is None else f", lap {result.lap_time:.2f} s"
     return f"{result.gates} gates in {seconds:.2f} s{lap}; {end}"

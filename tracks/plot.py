@@ -190,7 +190,7 @@ def _draw_trajectory(ax, trajectory, speeds) -> None:
         return
     points = path[:, [1, 0]]
     segments = np.stack([points[:-1], points[1:]], axis=1)
-    line = LineCollection(segments, cmap="viridis", linewidths=2, label=label, zorder=4)
+    line = LineCollection(segments, cmap="viridis", linewidths=2, label=f"{label}, coloured by speed", zorder=4)
     line.set_array(0.5 * (speeds[:-1] + speeds[1:]))
     ax.add_collection(line)
     ax.figure.colorbar(line, ax=ax, label="speed [m/s]", shrink=0.8)
