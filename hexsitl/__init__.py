@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from hexsitl.lazy import lazy_getattr
 
-__version__ = "0.1.0"  # the one place the version is written (pyproject reads it)
+__version__ = "0.2.0"  # the one place the version is written (pyproject reads it)
 
 _LAZY = {
     "Airframe": "hexsitl.models.airframe:Airframe",

@@ -479,3 +479,20 @@ def test_init_around_a_file_resumes_from_the_runs_own_copy(tmp_path):
                    ExecutionConfig(backend="inline"))
     with RunStore.open(tmp_path / "run") as a, RunStore.open(again) as b:
         assert [r.genome.tolist() for r in a.individuals()] == [r.genome.tolist() for r in b.individuals()]
+
+
+def test_a_paper_run_from_before_the_inertia_change_is_not_resumed(tmp_path):
+    """A run store without the inertia-model record (hexsitl < 0.2.0) would mix two paper inertias."""
+    from hexsitl.errors import RunStoreError
+    from hexsitl.evolution.runner import INERTIA_MODELS, resume, start_run
+
+    store = start_run(tmp_path / "run", CONFIG)
+    assert store.meta("inertia_model") == INERTIA_MODELS
+    store.set_meta("status", "interrupted")
+    with store._transaction() as c:  # as a 0.1.0 store: no record
+        c.execute("DELETE FROM meta WHERE key='inertia_model'")
+    store.close()
+    with pytest.raises(RunStoreError, match="older than 0.2.0.*start a new run"):
+        resume(tmp_path / "run", ExecutionConfig(backend="inline"))
+    s = show_json(tmp_path / "run")  # the refused resume trained nothing and the run stays readable
+    assert s["progress"]["trainings_done"] == 0 and s["status"] == "interrupted"

@@ -80,6 +80,20 @@ def _preflight(config: EvolutionConfig) -> None:
             raise ConfigError(f"train_options: {exc}") from None
 
 
+#: which inertia model each physics flies; recorded in a run's store, checked on resume. Runs made
+#: before hexsitl 0.2.0 have no record: their `paper` inertia kept the rods' products of inertia.
+INERTIA_MODELS = {"paper": "public-code, rods' own products dropped", "realistic": "full tensor"}
+
+
+def _check_inertia_model(store: RunStore) -> None:
+    """RunStoreError when resuming would mix two inertia models in one paper-physics run."""
+    if store.config.physics != "paper" or store.meta("inertia_model") == INERTIA_MODELS:
+        return
+    raise RunStoreError(f"{store.run_dir} was started by a hexsitl older than 0.2.0, whose paper physics "
+                        "kept each arm rod's products of inertia; resuming would mix two inertia models in "
+                        "one run: start a new run (its records stay readable by report and runs)")
+
+
 def start_run(run_dir, config: EvolutionConfig) -> RunStore:
     """Create a run folder: the store, config.toml, the track and the baseline body."""
     from hexsitl.models.airframe import Airframe
@@ -98,6 +112,7 @@ def start_run(run_dir, config: EvolutionConfig) -> RunStore:
         Airframe.load(config.init_airframe).save(run_dir / INIT_AIRFRAME)
     config.save(run_dir / "config.toml")
     store = RunStore.create(run_dir, config)
+    store.set_meta("inertia_model", INERTIA_MODELS)
     store.set_meta("baseline", {"name": baseline.name, "propeller": baseline.propeller.name,
                                 "genome": baseline.genome.tolist()})
     return store
@@ -315,6 +330,7 @@ def run(run_dir, execution: ExecutionConfig | None = None,
     try:
         if store.meta("status") == "finished":
             return store.run_dir
+        _check_inertia_model(store)
         loop = _Loop(store, execution, on_progress)
         loop.backend = make_backend(execution, store.config.evaluator, store.config.dynamics_window,
                                     store.config.threads)
