@@ -7,9 +7,11 @@ vehicle takes off first), follows the mission progress to N/N and `is_mission_fi
 RTL and waits until it has landed and disarmed. It prints the wall time of each step.
 
     .venv/bin/python examples/mavsdk_mission.py --policy tests/fixtures/sitl_policy.onnx [--speed 1|max]
+                                                [--mission square|track]
 
 The 4-waypoint square is not the policy's track (its legs are longer than the policy's gate
-spacing), so in the default HX_PILOT = 0 (auto) the model-based controller flies it; see
+spacing), so in the default HX_PILOT = 0 (auto) the model-based controller flies it; with
+`--mission track` the waypoints are the policy's own gates, which the policy flies. See
 docs/sitl.md, "Who flies a mission". tests/test_sitl_mavsdk.py runs this flow at --speed max.
 """
 
@@ -42,6 +44,27 @@ def square_items(home=HOME, points=SQUARE, altitude=ALTITUDE):
                                  relative_altitude_m=altitude, speed_m_s=float("nan"), is_fly_through=True,
                                  acceptance_radius_m=1.0, yaw_deg=float("nan"),
                                  camera_action=MissionItem.CameraAction.NONE,
+                                 vehicle_action=MissionItem.VehicleAction.NONE))
+    return items
+
+
+def track_items(policy, home=HOME):
+    """MAVSDK MissionItems at the gates of the policy's own training track (its ONNX metadata),
+    yaw = the direction each gate is flown through: a mission the policy flies itself."""
+    from mavsdk.asyncio.plugins.mission import MissionItem
+
+    from hexsitl.sitl.geo import Home
+    from hexsitl.sitl.pilot import read_policy_info
+
+    track = read_policy_info(policy).track
+    h = Home(*home)
+    items = []
+    for g in track.gates:
+        lat, lon, _ = h.to_global(g.position)
+        items.append(MissionItem(latitude_deg=float(lat), longitude_deg=float(lon),
+                                 relative_altitude_m=-float(g.position[2]), speed_m_s=float("nan"),
+                                 is_fly_through=True, acceptance_radius_m=g.size / 2,
+                                 yaw_deg=math.degrees(g.yaw), camera_action=MissionItem.CameraAction.NONE,
                                  vehicle_action=MissionItem.VehicleAction.NONE))
     return items
 
@@ -141,14 +164,18 @@ def stop_vehicle(proc) -> str:
     return err
 
 
-async def run(policy, speed: str = "1", timeout: float = 300.0) -> dict:
-    """Start the vehicle, fly the flow, stop the vehicle; the result of `fly` plus its stderr."""
+async def run(policy, speed: str = "1", timeout: float = 300.0, mission: str = "square") -> dict:
+    """Start the vehicle, fly the flow, stop the vehicle; the result of `fly` plus its stderr.
+
+    mission: "square" (4 waypoints 3 m around home) or "track" (the policy's own gates).
+    """
+    items = square_items() if mission == "square" else track_items(policy)
     port = free_port()
     proc = start_vehicle(policy, port, speed)
     mavsdk = None
     try:
         mavsdk, system = await connect(port)
-        result = await fly(system, timeout=timeout)
+        result = await fly(system, items, timeout=timeout)
     finally:
         if mavsdk is not None:
             mavsdk.destroy()
@@ -161,8 +188,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", required=True, help="ONNX policy (hexsitl export onnx)")
     ap.add_argument("--speed", default="1", help="the vehicle's real-time factor, or max")
+    ap.add_argument("--mission", choices=["square", "track"], default="square",
+                    help="square: 4 waypoints 3 m around home; track: the policy's own gates")
     args = ap.parse_args()
-    result = asyncio.run(run(args.policy, args.speed))
+    result = asyncio.run(run(args.policy, args.speed, mission=args.mission))
     for name, t in result["times"].items():
         print(f"{t:8.2f} s  {name}")
     last = result["progress"][-1]

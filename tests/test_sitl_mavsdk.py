@@ -99,13 +99,13 @@ def test_mavsdk_typed_params():
     assert "handler errors 0" in err
 
 
-def _check_flow(result, items):
+def _check_flow(result, items, radius=1.0):
     sent = [(i.latitude_deg, i.longitude_deg, i.relative_altitude_m) for i in items]
     got = [(i.latitude_deg, i.longitude_deg, i.relative_altitude_m) for i in result["downloaded"]]
     assert len(got) == len(sent)
     for (a, b, c), (x, y, z) in zip(sent, got):  # as sent, to the 1e-7 degree of MISSION_ITEM_INT
         assert abs(a - x) <= 1.5e-7 and abs(b - y) <= 1.5e-7 and z == pytest.approx(c, abs=1e-4)
-    assert result["downloaded"][0].acceptance_radius_m == pytest.approx(1.0)
+    assert [i.acceptance_radius_m for i in result["downloaded"]] == pytest.approx([radius] * len(items))
     assert result["progress"][-1] == (4, 4) and result["finished"] is True
     currents = [c for c, _ in result["progress"]]
     assert currents == sorted(currents) and set(currents) >= {1, 2, 3, 4}
@@ -127,6 +127,18 @@ def test_mavsdk_mission_not_the_track_rtl_land_disarm(tmp_path):
     assert any(e.startswith("leg 0: model-based") for e in events)
     assert any(e == "mission complete: hold" for e in events)
     assert any(e.startswith("mode RTL") for e in events) and events[-1].startswith("mode Hold armed False")
+
+
+def test_mavsdk_policy_flies_its_own_track(tmp_path):
+    """The policy's own gates sent as MAVSDK waypoints (yaw = gate heading): the policy flies them."""
+    items = mm.track_items(POLICY)
+    log = tmp_path / "flight.jsonl"
+    result, err = asyncio.run(_session(POLICY, lambda system: mm.fly(system, items), ["--log", str(log)]))
+    _check_flow(result, items, radius=1.0)
+    assert "handler errors 0" in err
+    assert _pilots(log) == {"policy", "model-based"}  # the PositionController brings it to the first gate
+    events = [rec["event"] for rec in map(json.loads, log.read_text().splitlines()) if "event" in rec]
+    assert "pilot auto: all legs policy" in events and "leg 0: policy" in events
 
 
 def test_mavsdk_undertrained_policy_refused_then_flown_model_based(tmp_path):
