@@ -8,7 +8,6 @@ import click
 
 from hexsitl.cli.options import force_option
 
-
 #: the final controller training of the best body (env steps, torch threads: one, because two OpenMP
 #: threads collapse when another process holds a core)
 FINAL_STEPS, FINAL_THREADS = 3_000_000, 1

@@ -23,7 +23,6 @@ def mjcf_cmd(model, out, force, physics, track, substeps, floor):
     from dataclasses import replace
 
     from hexsitl.atomic import check_file_target, output_file
-
     from hexsitl.exporters.mjcf import MjcfConfig, body_source, export_mjcf
     from hexsitl.models.dynamics import Physics, PhysicsConfig
 

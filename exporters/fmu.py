@@ -50,7 +50,7 @@ class FmuKind(str, Enum):
     default = "cs"
 
     @classmethod
-    def parse(cls, value) -> "FmuKind":
+    def parse(cls, value) -> FmuKind:
         if isinstance(value, FmuKind):
             return cls(value.value)
         try:

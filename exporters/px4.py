@@ -45,7 +45,7 @@ class Px4Format(str, Enum):
     default = "params"
 
     @classmethod
-    def parse(cls, value) -> "Px4Format":
+    def parse(cls, value) -> Px4Format:
         if isinstance(value, Px4Format):
             return cls(value.value)
         try:

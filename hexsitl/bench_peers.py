@@ -51,8 +51,8 @@ def version_of(dist: str) -> str:
 
 # ---- l2f (RLtools C++ via pybind11) --------------------------------------------------------
 def bench_l2f(args):
-    import numpy as np
     import l2f
+    import numpy as np
 
     vec = l2f.vector1024
     batch = 1024
@@ -113,9 +113,8 @@ def bench_crazyflow(args):
         emit("crazyflow", f"sim step ({integrator})", batch, rate,
              note.format("first_principles dynamics, rotor_vel control"))
 
-    import gymnasium
-
     import crazyflow  # noqa: F401 - registers the environments
+    import gymnasium
 
     envs = gymnasium.make_vec("DroneReachPos-v0", num_envs=batch, freq=100, device="cpu")
     action = np.zeros((batch, 4), dtype=np.float32)

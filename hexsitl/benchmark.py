@@ -51,7 +51,7 @@ class BenchConfig:
     peer_timeout: float = 600.0
 
     @classmethod
-    def quick(cls, **overrides) -> "BenchConfig":
+    def quick(cls, **overrides) -> BenchConfig:
         """A run of a few seconds: small batches, short repeats."""
         base = dict(batches=QUICK_BATCHES, min_time=0.05, repeats=2, peer_timeout=120.0)
         base.update(overrides)

@@ -35,7 +35,7 @@ import tempfile
 from collections.abc import Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from hexsitl.errors import SimulationError
@@ -109,7 +109,7 @@ def no_compiler_reason() -> str:
     return "no C compiler found (install gcc, or set CC)"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _probe_compiler(cc_env: str) -> Compiler | None:
     candidates = [cc_env] if cc_env else ["gcc", "cc"]
     for name in candidates:

@@ -16,7 +16,7 @@ import ctypes
 import numbers
 import warnings
 from collections.abc import Sequence
-from functools import lru_cache
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
@@ -299,7 +299,7 @@ def _compiled_batch(config: PhysicsConfig, n_rotors: int, exact: bool):
     return (None, 0) if compiler is None else _build(config, n_rotors, exact, compiler)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _build(config: PhysicsConfig, n_rotors: int, exact: bool, compiler):
     from hexsitl import cbuild, codegen
 

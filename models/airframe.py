@@ -96,7 +96,7 @@ class Airframe:
     # ---- construction -------------------------------------------------------------------
     @classmethod
     def from_genome(cls, genome, propeller: str | Propeller = DEFAULT_PROPELLER,
-                    name: str = "custom") -> "Airframe":
+                    name: str = "custom") -> Airframe:
         """Build from a genome (n, 6); angles wrap into [-pi, pi), dir > 0.5 means clockwise.
 
         Raises AirframeError only for a wrong shape, non-finite values or an arm length
@@ -106,12 +106,12 @@ class Airframe:
         return cls(genome=genome, propeller=prop, name=name)
 
     @classmethod
-    def standard(cls, n_arms: int = 6, propeller: str = DEFAULT_PROPELLER) -> "Airframe":
+    def standard(cls, n_arms: int = 6, propeller: str = DEFAULT_PROPELLER) -> Airframe:
         """The conventional multirotor with n equal arms (hexacopter for n = 6)."""
         return cls.from_genome(standard_genome(n_arms), propeller, name="hexacopter" if n_arms == 6 else f"standard{n_arms}")
 
     @classmethod
-    def load(cls, name_or_path, allow_collisions: bool | None = None) -> "Airframe":
+    def load(cls, name_or_path, allow_collisions: bool | None = None) -> Airframe:
         """Load a bundled airframe by name ("hexacopter", "quadcopter", "tilted") or a TOML path."""
         from hexsitl.models.airframe_io import load_airframe
 
@@ -169,7 +169,7 @@ class Airframe:
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
 
-    def same_body(self, other: "Airframe") -> bool:
+    def same_body(self, other: Airframe) -> bool:
         """True when genome and propeller are identical (names may differ)."""
         return self.propeller == other.propeller and np.array_equal(self.genome, other.genome)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
-from functools import lru_cache
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -32,7 +32,7 @@ class Physics(str, Enum):
     default = "realistic"
 
     @classmethod
-    def parse(cls, value) -> "Physics":
+    def parse(cls, value) -> Physics:
         if isinstance(value, Physics):
             return cls(value.value)
         try:
@@ -262,7 +262,7 @@ def _symbols(physics: Physics, n_rotors: int):
     return ca.SX.sym("x", nx), ca.SX.sym("u", n_rotors), ca.SX.sym("p", ParamLayout(n_rotors).size)
 
 
-@lru_cache(maxsize=None)
+@cache
 def continuous_dynamics(physics, n_rotors: int) -> ca.Function:
     """f(x, u, p) -> xdot as a CasADi Function (SX), for `n_rotors` rotors."""
     physics = Physics.parse(physics)
@@ -272,7 +272,7 @@ def continuous_dynamics(physics, n_rotors: int) -> ca.Function:
                        ["x", "u", "p"], ["xdot"])
 
 
-@lru_cache(maxsize=None)
+@cache
 def discrete_step(config: PhysicsConfig, n_rotors: int) -> ca.Function:
     """F(x, u, p) -> x_next advancing one control step dt (substeps inside), for n rotors.
 

@@ -23,7 +23,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from enum import Enum
-from functools import lru_cache
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -49,7 +49,7 @@ class HoverMode(str, Enum):
     default = "free"
 
     @classmethod
-    def parse(cls, value) -> "HoverMode":
+    def parse(cls, value) -> HoverMode:
         if isinstance(value, HoverMode):
             return value
         try:
@@ -98,7 +98,7 @@ class HoverResult:
             value.setflags(write=False)
             object.__setattr__(self, name, value)
 
-    def require(self, what: str = "body") -> "HoverResult":
+    def require(self, what: str = "body") -> HoverResult:
         """Return self, or raise HoverError when the body cannot hover."""
         if not self.feasible:
             raise HoverError(f"{what} cannot hover ({self.mode.value} mode): torque-balanced "
@@ -145,7 +145,7 @@ def attitude_from_force(direction) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---- the NLP, built once per rotor count ---------------------------------------------------
-@lru_cache(maxsize=None)
+@cache
 def _solver(n: int) -> ca.Function:
     """SQP solver (CasADi sqpmethod + qrqp) for n rotors, built once; the body is a parameter.
 

@@ -13,7 +13,7 @@ found exactly by evaluating the vertices.
 from __future__ import annotations
 
 import itertools
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -25,7 +25,7 @@ BOUND_TOL = 1e-9
 MAX_CONDITION = 1e8
 
 
-@lru_cache(maxsize=None)
+@cache
 def _tables(n: int, r: int):
     """Index tables for choosing r free coordinates out of n.
 

@@ -20,7 +20,7 @@ push one way (with U itself as input it does, and the clip at 0 destabilises suc
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -147,13 +147,13 @@ def _jacobian_function(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, [x, u, p], [ca.jacobian(y, x), ca.jacobian(y, u)])
 
 
-@lru_cache(maxsize=None)
+@cache
 def _rhs_jacobian(physics: Physics, n_rotors: int) -> ca.Function:
     """(A (nx, nx), B (nx, n)) of the continuous dynamics f(x, u, p)."""
     return _jacobian_function(continuous_dynamics(physics, n_rotors), f"hexsitl_{physics.value}_fjac{n_rotors}")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _step_jacobian(config: PhysicsConfig, n_rotors: int) -> ca.Function:
     """(dF/dx (nx, nx), dF/du (nx, n)) of the discrete control step F(x, u, p)."""
     return _jacobian_function(discrete_step(config, n_rotors), f"hexsitl_stepjac{n_rotors}")

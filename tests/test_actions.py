@@ -13,8 +13,8 @@ from importlib.util import find_spec
 
 import numpy as np
 import pytest
-
 from env_backends import BACKENDS
+
 from hexsitl import actions
 from hexsitl.actions import actions_to_commands
 

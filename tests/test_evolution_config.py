@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hexsitl.errors import ConfigError, FileFormatError
-from hexsitl.evolution.config import Backend, EvolutionConfig, ExecutionConfig, PRESETS
+from hexsitl.evolution.config import PRESETS, Backend, EvolutionConfig, ExecutionConfig
 
 
 def test_presets():

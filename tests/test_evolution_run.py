@@ -334,7 +334,8 @@ def test_one_writer_per_run(tmp_path):
     import fcntl
 
     from hexsitl.errors import RunStoreError
-    from hexsitl.evolution.runner import run as drive, start_run
+    from hexsitl.evolution.runner import run as drive
+    from hexsitl.evolution.runner import start_run
 
     start_run(tmp_path / "run", CONFIG).close()
     with open(tmp_path / "run" / "run.lock", "a+") as held:  # another process holds the run

@@ -139,7 +139,6 @@ def world(tmp_path_factory, tiny_run):
     from hexsitl.evolution.config import EvolutionConfig, ExecutionConfig
     from hexsitl.evolution.runner import evolve
     from hexsitl.exporters.onnx_export import export_onnx
-
     from hexsitl.models.airframe_io import resolve_airframe_path
 
     w = tmp_path_factory.mktemp("world")

@@ -16,10 +16,10 @@ from scipy.optimize import linprog
 
 from hexsitl.cli.main import cli
 from hexsitl.errors import ConfigError, HoverError
+from hexsitl.models import hover as hover_module
 from hexsitl.models.airframe import GRAVITY, Airframe
 from hexsitl.models.dynamics import euler_to_rotation, quat_to_rotation
 from hexsitl.models.genome import random_genome, standard_genome
-from hexsitl.models import hover as hover_module
 from hexsitl.models.hover import (
     FORCE_TOL,
     MOMENT_TOL,

@@ -115,8 +115,8 @@ def start_expectation():
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("physics", ["paper", "realistic"])
 def test_env_start_observation_is_hand_computed(physics, backend):
-    from hexsitl.env.gym_env import GateRaceEnv
     from hexsitl.env.factory import make_core
+    from hexsitl.env.gym_env import GateRaceEnv
     from hexsitl.env.vec_env import RaceVecEnv
 
     config = EnvConfig(physics=physics, start=StartConfig(enabled=False))

@@ -18,10 +18,12 @@ from hexsitl.exporters.onnx_export import export_onnx  # noqa: E402
 from hexsitl.exporters.onnx_policy import OnnxPolicy  # noqa: E402
 from hexsitl.learning import evaluate  # noqa: E402
 from hexsitl.learning.policy import SB3Policy  # noqa: E402
-from hexsitl.observation import observe  # noqa: E402
-
 from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
-from hexsitl.observation import OBS_LAYOUT, OBS_NAMES  # noqa: E402
+from hexsitl.observation import (  # noqa: E402
+    OBS_LAYOUT,
+    OBS_NAMES,
+    observe,  # noqa: E402
+)
 
 # the contract's keys, spelled out here so that a change of one in hexsitl.policy_contract fails
 KEYS = ("hexsitl.version", "hexsitl.airframe", "hexsitl.observation", "hexsitl.action",
@@ -180,8 +182,9 @@ int main(void) {
 
 @gcc
 def test_c_header_export_matches_onnxruntime(tiny_run, exported, tmp_path):
-    from hexsitl.cli.main import cli
     from click.testing import CliRunner
+
+    from hexsitl.cli.main import cli
 
     res = CliRunner().invoke(cli, ["export", "onnx", str(tiny_run), "--format", "c-header", "--out", str(tmp_path / "policy.h")])
     assert res.exit_code == 0, res.output

@@ -20,7 +20,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import re
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 from typing import NamedTuple
 
@@ -159,7 +159,7 @@ def library_files() -> tuple[dict[str, str], str]:
     return texts, prefix
 
 
-@lru_cache(maxsize=None)
+@cache
 def _library() -> _Library:
     """The env library's functions and block size (built once, cached on disk), its struct
     checked against the ctypes mirror field by field."""

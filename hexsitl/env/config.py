@@ -98,7 +98,7 @@ class EnvConfig:
     def randomise(self) -> bool:
         return self.start.active(self.physics.physics)
 
-    def replace(self, **kw) -> "EnvConfig":
+    def replace(self, **kw) -> EnvConfig:
         return replace(self, **kw)
 
     def to_dict(self) -> dict:
@@ -107,7 +107,7 @@ class EnvConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "EnvConfig":
+    def from_dict(cls, d: dict) -> EnvConfig:
         d = dict(d)
         phys = dict(d.pop("physics"))
         phys["drag"] = tuple(phys.get("drag", (4.85e-5, 7.28e-5)))

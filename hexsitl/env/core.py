@@ -16,7 +16,6 @@ from hexsitl.env.starts import start_states
 from hexsitl.errors import ConfigError
 from hexsitl.observation import OBS_SIZE, observe
 
-
 #: a state entry beyond this magnitude counts as diverged (crash reason "nonfinite"): an
 #: explicit-Euler body tumbling without bound would otherwise overflow float32 observations
 DIVERGED = 1e6

@@ -25,7 +25,6 @@ from hexsitl.models.genome import MAX_ARMS, MIN_ARMS
 from hexsitl.models.propellers import PROPELLERS
 from hexsitl.tomlio import read_toml
 
-
 #: the production evaluator: real PPO training then the 12 s evaluation rollout
 DEFAULT_EVALUATOR = "hexsitl.evolution.evaluator:train_and_evaluate"
 #: the production hover-feasibility test
@@ -220,7 +219,7 @@ class EvolutionConfig:
                                 + self.generations * self.lambda_ * offspring)
                 + (3 if self.fresh_initial_best else 2) * self.fresh_seeds * self.steps)
 
-    def replace(self, **changes) -> "EvolutionConfig":
+    def replace(self, **changes) -> EvolutionConfig:
         """A copy with some fields changed (validated again); "lambda" is accepted for lambda_."""
         if "lambda" in changes:
             changes["lambda_"] = changes.pop("lambda")
@@ -241,7 +240,7 @@ class EvolutionConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict, source=None) -> "EvolutionConfig":
+    def from_dict(cls, data: dict, source=None) -> EvolutionConfig:
         """Inverse of to_dict; unknown keys raise FileFormatError (from a file) or ConfigError."""
         if not isinstance(data, dict):
             raise ConfigError("an evolution config must be a table")
@@ -266,7 +265,7 @@ class EvolutionConfig:
         return path
 
     @classmethod
-    def load(cls, path) -> "EvolutionConfig":
+    def load(cls, path) -> EvolutionConfig:
         path = Path(path)
         data = read_toml(path)
         try:
@@ -275,7 +274,7 @@ class EvolutionConfig:
             raise FileFormatError(path, None, str(exc)) from None
 
     @classmethod
-    def preset_config(cls, preset: str | Preset = Preset.QUICK, **overrides) -> "EvolutionConfig":
+    def preset_config(cls, preset: str | Preset = Preset.QUICK, **overrides) -> EvolutionConfig:
         """The named preset with some fields overridden (None values are ignored)."""
         try:
             p = Preset(preset.value if isinstance(preset, Preset) else str(preset))

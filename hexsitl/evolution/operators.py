@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hexsitl.models.genome import ANGLE_COLUMNS, GENOME_HIGH, GENOME_LOW, GENES, wrap_angle
+from hexsitl.models.genome import ANGLE_COLUMNS, GENES, GENOME_HIGH, GENOME_LOW, wrap_angle
 
 DIR_COLUMN = 5
 LENGTH_COLUMN = 0

@@ -31,10 +31,9 @@ import numpy as np
 from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.backends import make_backend
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, ExecutionConfig
-from hexsitl.evolution.evaluator import check_plugins, load_plugin
+from hexsitl.evolution.evaluator import SECONDARY, check_plugins, load_plugin
 from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.operators import truncation
-from hexsitl.evolution.evaluator import SECONDARY
 from hexsitl.evolution.population import INIT_AIRFRAME, breed, draw_initial, individual_id, init_genome
 from hexsitl.evolution.records import GenerationRecord
 from hexsitl.evolution.seeds import Stream, derive_seed

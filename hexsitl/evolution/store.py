@@ -104,7 +104,7 @@ class RunStore:
 
     # ---- opening -------------------------------------------------------------------------
     @classmethod
-    def create(cls, run, config: EvolutionConfig) -> "RunStore":
+    def create(cls, run, config: EvolutionConfig) -> RunStore:
         """Create RUN/run.sqlite for a new run; RunStoreError if the folder already holds one."""
         path = store_path(run)
         if path.exists():
@@ -142,7 +142,7 @@ class RunStore:
         return conn
 
     @classmethod
-    def open(cls, run, readonly: bool = True, check: bool = False) -> "RunStore":
+    def open(cls, run, readonly: bool = True, check: bool = False) -> RunStore:
         """Open an existing store; `check` also runs SQLite's integrity quick_check.
 
         Raises:

@@ -39,14 +39,14 @@ class Normalisation:
         return np.clip((obs - self.mean) / np.sqrt(self.var + self.eps), -self.clip, self.clip)
 
     @classmethod
-    def identity(cls, size: int) -> "Normalisation":
+    def identity(cls, size: int) -> Normalisation:
         return cls(np.zeros(size), np.ones(size) - 1e-8, clip=np.inf, eps=1e-8)
 
     def save(self, path) -> None:
         np.savez(path, mean=self.mean, var=self.var, clip=self.clip, eps=self.eps, count=self.count)
 
     @classmethod
-    def load(cls, path) -> "Normalisation":
+    def load(cls, path) -> Normalisation:
         """Read a normalisation.npz; FileFormatError if it is not one (damaged, foreign, NaN, ...)."""
         try:
             with np.load(path, allow_pickle=False) as f:

@@ -12,7 +12,6 @@ from pathlib import Path
 from hexsitl.errors import ConfigError, FileFormatError
 from hexsitl.tomlio import read_toml
 
-
 #: `threads = "auto"` never picks more than this: two threads are the most measured to help the
 #: PPO update (docs/learning.md, "Threads"); more are untested
 AUTO_MAX_THREADS = 2
@@ -215,7 +214,7 @@ class TrainConfig:
         if not all(math.isfinite(m) and m >= 0 for m in self.bounds_margin):
             raise ConfigError(f"bounds_margin must be 3 finite margins >= 0 m, got {list(self.bounds_margin)}")
 
-    def replace(self, **kw) -> "TrainConfig":
+    def replace(self, **kw) -> TrainConfig:
         return replace(self, **kw)
 
     def to_dict(self) -> dict:
@@ -225,7 +224,7 @@ class TrainConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
+    def from_dict(cls, d: dict) -> TrainConfig:
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -241,7 +240,7 @@ class TrainConfig:
         return path
 
     @classmethod
-    def load(cls, path) -> "TrainConfig":
+    def load(cls, path) -> TrainConfig:
         path = Path(path)
         d = read_toml(path)
         for key in ("steps", "minutes", "start_random", "tensorboard", "final_learning_rate",
