@@ -60,7 +60,7 @@ def main(argv=None):
     for body in _bodies(args.random):
         result = hover(body)  # builds the solver of this rotor count once
         row = {"body": body.name, "rotors": body.n_rotors, "feasible": bool(result.feasible)}
-        for label, fn in (("hover", lambda: hover(body)), ("feasible", lambda: hover_feasible(body))):
+        for label, fn in (("hover", lambda b=body: hover(b)), ("feasible", lambda b=body: hover_feasible(b))):
             t = np.array(_times(fn, args.repeats)) * 1e3
             row[f"{label}_median_ms"] = float(np.median(t))
             row[f"{label}_p95_ms"] = float(np.percentile(t, 95))

@@ -53,8 +53,8 @@ def main(argv=None):
     for batch in (1, 64, 1024, 16384):
         obs = rng.normal(0, 1, (batch, 16)).astype(np.float32)
         repeats = 2000 if batch == 1 else max(20, 20000 // batch)
-        t_onnx = _time(lambda: onnx_pol(obs), repeats)
-        t_torch = _time(lambda: sb3_pol(obs.astype(np.float64)), repeats)
+        t_onnx = _time(lambda o=obs: onnx_pol(o), repeats)
+        t_torch = _time(lambda o=obs: sb3_pol(o.astype(np.float64)), repeats)
         rows.append({"batch": batch, "onnx_us": t_onnx * 1e6, "torch_us": t_torch * 1e6,
                      "onnx_obs_per_s": batch / t_onnx, "torch_obs_per_s": batch / t_torch,
                      "speedup": t_torch / t_onnx})

@@ -104,7 +104,7 @@ def bench_crazyflow(args):
         cmd = jax.numpy.asarray(np.random.default_rng(0).uniform(lo, hi, (batch, 1, 4)), dtype=np.float32)
         sim.reset()
 
-        def step():
+        def step(sim=sim, cmd=cmd):
             sim.rotor_vel_control(cmd)
             sim.step(1)
             jax.block_until_ready(sim.data.states.pos)

@@ -62,7 +62,7 @@ def test_reset_semantics(backend):
     obs, _ = env.reset()
     np.testing.assert_allclose(obs, CIRCLE_START_OBS, atol=1e-7)
     assert env.core.t[0] == 0
-    for k in range(3):
+    for _ in range(3):
         obs, rew, terminated, truncated, info = env.step(a)
     assert truncated and not terminated
     assert info["crash"] == "timeout" and info["gates"] == 0 and info["laps"] == 0 and info["lap_time"] is None

@@ -197,8 +197,8 @@ def test_realistic_step_is_rk4_of_reference_with_renormalised_quaternion():
         m, cg, inertia = mass_model(body.genome)
         bf, bm = allocation(body.genome, cg)
 
-        def f(s):
-            return realistic_rhs(s, u[i], m, inertia, bf, bm)
+        def f(s, ui=u[i]):
+            return realistic_rhs(s, ui, m, inertia, bf, bm)  # noqa: B023 (called within the iteration)
 
         s = x[i]
         for _ in range(2):

@@ -38,7 +38,7 @@ def px4_effectiveness(params: dict, dtype=float) -> np.ndarray:
     n = int(params["CA_ROTOR_COUNT"][0])
     cols = []
     for i in range(n):
-        get = lambda key: dtype(params[f"CA_ROTOR{i}_{key}"][0])  # noqa: E731
+        get = lambda key, i=i: dtype(params[f"CA_ROTOR{i}_{key}"][0])  # noqa: E731
         p = np.array([get("PX"), get("PY"), get("PZ")], dtype=float)
         a = np.array([get("AX"), get("AY"), get("AZ")], dtype=float)
         a = a / np.linalg.norm(a)
@@ -99,7 +99,7 @@ def test_standard_hexacopter_closed_form(tmp_path):
     params = parse_qgc(export_px4(body, tmp_path / "hexa.params").path)
     for i in range(6):
         angle = i * math.pi / 3
-        get = lambda k: params[f"CA_ROTOR{i}_{k}"][0]  # noqa: E731
+        get = lambda k, i=i: params[f"CA_ROTOR{i}_{k}"][0]  # noqa: E731
         assert get("PX") == pytest.approx(0.24 * math.cos(angle), abs=1e-9)
         assert get("PY") == pytest.approx(0.24 * math.sin(angle), abs=1e-9)
         assert (get("PZ"), get("AX"), get("AY"), get("AZ")) == (0.0, 0.0, 0.0, -1.0)
