@@ -191,6 +191,7 @@ def test_box_labels_sit_under_their_boxes_inside_the_figure_with_counts_and_medi
     designs = ["hexacopter", "circle-best", "figure8-best", "a rather long design label"]
     samples = {t: {d: np.array([1.30, 1.36]) if (t, d) == ("circle", "hexacopter") else np.full(6, np.nan)
                    for d in designs} for t in tasks}
+    samples["figure8"] = {d: np.array([-6.913, -4.4, -5.2]) for d in designs}  # the longest medians
     fig = F.box_figure(tasks, samples, "average lap time", "s")
     renderer = _draw(fig)
     for ax in fig.axes:
@@ -203,8 +204,8 @@ def test_box_labels_sit_under_their_boxes_inside_the_figure_with_counts_and_medi
             assert abs(0.5 * (box.x0 + box.x1) - tick_x) < 1.0
         for a, b in zip(boxes, boxes[1:]):  # neighbours do not overlap
             assert a.x1 <= b.x0
-        assert labels[0].get_text().endswith("n = 2, median 1.33") if ax.get_title() == "circle" else \
-            labels[0].get_text().endswith("n = 0")
+        expected = {"circle": "n = 2\nmedian 1.33", "figure8": "n = 3\nmedian -5.2"}.get(ax.get_title(), "n = 0")
+        assert labels[0].get_text().endswith(expected)
         assert ax.get_ylabel() == "average lap time [s]"
     circle = fig.axes[0]
     assert circle.get_ylim()[0] > 1.0  # lap times near 1.3 s keep their range (no squashing to 0)

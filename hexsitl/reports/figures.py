@@ -298,7 +298,7 @@ def _tick_label(label: str, d, width: int = 14) -> str:
     import textwrap
 
     name = "\n".join(textwrap.wrap(str(label), width, break_on_hyphens=False)) or str(label)
-    return f"{name}\nn = {d.size}" + (f", median {np.median(d):.3g}" if d.size else "")
+    return f"{name}\nn = {d.size}" + (f"\nmedian {np.median(d):.3g}" if d.size else "")
 
 
 def box_figure(tasks, samples: dict, title: str, unit: str):
