@@ -66,6 +66,15 @@ def test_bytewise_round_trip(value):
     assert decode_wire(9, 2.5) == 2.5
 
 
+def test_autopilot_version_says_bytewise_not_c_cast():
+    from hexsitl.sitl.telemetry import CAPABILITIES
+
+    m = dialect()
+    assert CAPABILITIES & m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    assert not CAPABILITIES & m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    assert CAPABILITIES & m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+
+
 def test_int_param_value_message_is_bytewise_int32():
     s = ParamStore()
     s.set("HX_MIS_END", 2)

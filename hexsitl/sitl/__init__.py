@@ -1,9 +1,11 @@
 """MAVLink SITL vehicle: the simulated body and its ONNX policy, flown from real ground stations.
 
 `hexsitl sitl` (cli/sitl_cmd.py) builds a `Server` (server.py) around a `Vehicle` (vehicle.py).
-Modules: geo (NED <-> WGS-84 around home), battery, params (parameter store and protocol),
-mission (mission items <-> gates), mission_protocol (upload/download/clear), gates (gate
-passing), modes (PX4 custom modes), pilot (ONNX policy), telemetry (messages and rates),
+Modules: geo (NED <-> WGS-84 around home), battery, params (typed parameter store and
+protocol), mission (mission items <-> gates), mission_protocol (upload/download/clear), gates
+(gate passing), modes (PX4 custom modes, phases), pilot (ONNX policy), pilots (who flies each
+mission leg), model_leg (a leg flown by the PositionController), preflight (the policy's
+check before arming), telemetry (messages and rates),
 link (UDP links, frame parsing, signing), commands (COMMAND_LONG/INT), status (status line).
 Everything MAVLink is imported lazily through `hexsitl.sitl.mavlink.dialect()`.
 """
@@ -20,6 +22,7 @@ _LAZY = {
     "OnnxPilot": "hexsitl.sitl.pilot:OnnxPilot",
     "PolicyInfo": "hexsitl.sitl.pilot:PolicyInfo",
     "FlightMode": "hexsitl.sitl.modes:FlightMode",
+    "PilotMode": "hexsitl.sitl.pilots:PilotMode",
     "build_server": "hexsitl.sitl.builder:build_server",
 }
 
