@@ -183,3 +183,17 @@ def test_hx_mis_loop_repeats():
     assert v.arm() is CommandResult.ACCEPTED and v.start_mission() is CommandResult.ACCEPTED
     reached, _, _ = fly(v, 80, lambda v: v.tracker.passed >= 6)
     assert reached[:6] == [0, 1, 2, 3, 0, 1] and v.mission_state == "active" and v.mode is FlightMode.MISSION
+
+
+def test_tilted_body_without_a_policy_flies_the_square_model_based():
+    """The model-based pilot needs no policy: any hover-feasible body flies any mission."""
+    from hexsitl.models.airframe import Airframe
+    from hexsitl.models.dynamics import PhysicsConfig
+
+    body, cfg = Airframe.load("tilted", allow_collisions=True), PhysicsConfig(physics="realistic")
+    m = Mission.from_items(items_at(SQUARE), HOME, loop=False, world_radius=500)
+    v = Vehicle(Simulator(body, cfg), PositionController(body, cfg), ParamStore(), pilot=None, mission=m)
+    assert v.arm() is CommandResult.ACCEPTED and v.preflight is None
+    assert v.start_mission() is CommandResult.ACCEPTED
+    reached, texts, done = fly(v, 60, lambda v: v.mission_state == "complete")
+    assert done and reached == [0, 1, 2, 3] and "leg 0: model-based, no fit policy" in texts
