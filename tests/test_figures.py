@@ -113,7 +113,8 @@ def test_every_legend_entry_of_the_report_figures_has_data_and_empty_panels_have
     fig = F.dynamics_figure(_dynamics(speed=speed), "t")
     _legends_match_data(fig)
     ax = _axes_titled(fig, "learning speed")
-    mean = next(h for h, lab in zip(*ax.get_legend_handles_labels()) if lab.startswith("mean") or lab.startswith("r"))
+    (mean,), (label,) = ax.get_legend_handles_labels()
+    assert label == "the one of 3 individuals with a value"  # not the name of one of the rows
     assert mean.get_marker() == "o"  # isolated points are drawn as markers
     assert any("no value in generation 1" in t.get_text() for t in ax.texts)
 

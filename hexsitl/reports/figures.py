@@ -105,8 +105,13 @@ def _series_axes(ax, series, c: str = "tab:blue", note: str | None = None) -> No
                     markersize=2.5, markevery=np.flatnonzero(lone).tolist() if lone.any() else None)
     n = int(series.band.n.max()) if series.band.n.size else 0
     floor = 0.0 if finite.min() >= 0 else None  # a non-negative quantity's band stops at 0
-    _band_plot(ax, x, series.band, c, f"mean over {n} {series.across}" if n > 1 else series.rows[0]
-               if series.rows else "", floor)
+    if series.values.shape[0] == 1:
+        label = series.rows[0] if series.rows else ""
+    elif n > 1:
+        label = f"mean over {n} {series.across}"
+    else:  # several rows, but at most one value per generation: say so, not one row's name
+        label = f"the one of {series.values.shape[0]} {series.across} with a value"
+    _band_plot(ax, x, series.band, c, label, floor)
     if floor is not None:
         _floor_limits(ax, finite)
     missing = [int(g) for g, m in zip(x, series.band.mean) if not np.isfinite(m)]
