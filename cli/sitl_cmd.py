@@ -57,6 +57,12 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
     v = server.vehicle
     click.echo(f"hexsitl sitl: {v.sim.airframes[0].name} ({v.n} rotors, {v.physics.value} physics, "
                f"{1 / v.dt:g} Hz), links {', '.join(str(link.endpoint) for link in server.links)}", err=True)
+    check = v.preflight
+    if check is not None:
+        gates = f"{check.gates} gate" + ("" if check.gates == 1 else "s")
+        verdict = (f"passed ({gates} in {check.flown:g} s)" if check.ok else
+                   f"FAILED, {check.reason} (auto: the model-based controller flies; policy: arming refused)")
+        click.echo(f"policy preflight check: {verdict}", err=True)
     try:
         server.run(duration)
     except KeyboardInterrupt:

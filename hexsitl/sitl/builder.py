@@ -96,6 +96,8 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
 
         mission = dataclasses.replace(mission, repeat=params["HX_MIS_LOOP"] == 1)
     vehicle = Vehicle(Simulator(airframe, physics), controller, params, pilot=pilot, mission=mission)
+    if vehicle.pilot_mode is not PilotMode.MODEL:
+        vehicle.preflight_check()  # now, so that arming answers at once (the verdict is cached)
     uid = int.from_bytes(hashlib.sha256(airframe.genome.tobytes()).digest()[:8], "little")
     from hexsitl import __version__
 
