@@ -27,10 +27,11 @@ def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
     result = run_eval(policy, track, crash_means_zero=crash_means_zero, airframe=model)
     data = result.to_dict()
     if png:
+        from pathlib import Path
+
         from hexsitl.env.factory import resolve_inputs
         from hexsitl.learning.artifacts import TRACK
         from hexsitl.tracks.plot import save_track_png
-        from pathlib import Path
 
         trk = track
         if trk is None:

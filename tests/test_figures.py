@@ -14,19 +14,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from hexsitl.models.airframe import Airframe
-from hexsitl.models.genome import standard_genome
-from hexsitl.models.plot import describe, draw_airframe
-from hexsitl.tracks import list_tracks, load_track
-from hexsitl.tracks.plot import _gate_labels, _gate_order, _segments_distance, plot_track
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.lines import Line2D
 
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.genome import standard_genome
+from hexsitl.models.plot import describe, draw_airframe
 from hexsitl.reports import curves as C
 from hexsitl.reports import figures as F
 from hexsitl.reports.data import GenerationSeries
 from hexsitl.reports.stats import t_band
+from hexsitl.tracks import list_tracks, load_track
+from hexsitl.tracks.plot import _gate_labels, _gate_order, _segments_distance, plot_track
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -284,9 +284,8 @@ def test_flown_path_that_climbs_out_at_the_start_is_visible_in_the_height_strip(
 
 
 def test_evaluate_png_title_states_the_result(tmp_path, monkeypatch):
-    from hexsitl.cli.main import cli
-
     import hexsitl.learning as learning
+    from hexsitl.cli.main import cli
     from hexsitl.learning.evaluate import EvalResult
 
     track = load_track("circle")
