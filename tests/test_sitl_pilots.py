@@ -197,3 +197,14 @@ def test_tilted_body_without_a_policy_flies_the_square_model_based():
     assert v.start_mission() is CommandResult.ACCEPTED
     reached, texts, done = fly(v, 60, lambda v: v.mission_state == "complete")
     assert done and reached == [0, 1, 2, 3] and "leg 0: model-based, no fit policy" in texts
+
+
+def test_set_current_mid_mission_flies_the_new_target():
+    v = vehicle(mission=Mission.from_items(items_at(SQUARE), HOME, loop=False, world_radius=500))
+    assert v.arm() is CommandResult.ACCEPTED and v.start_mission() is CommandResult.ACCEPTED
+    reached, _, _ = fly(v, 30, lambda v: v.tracker.passed >= 1)
+    assert reached == [0]
+    assert v.set_current(3)  # skip to the last waypoint (DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT)
+    assert v.leg.gate == 3
+    reached, _, done = fly(v, 30, lambda v: v.mission_state == "complete")
+    assert done and reached == [3]

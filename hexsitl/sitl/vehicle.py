@@ -276,6 +276,8 @@ class Vehicle:
         if gate is None:
             return False
         self.tracker.reset(gate)
+        if self.mode is FlightMode.MISSION and self.phase in MISSION_PHASES:
+            self._enter_mission_flight()  # the leg towards the new target, with its pilot
         return True
 
     def set_mission(self, mission) -> None:
@@ -420,7 +422,7 @@ class Vehicle:
             self.flying = pilot
         if pilot is Pilot.MODEL:
             self.leg = ModelLeg(self.mission.track, k)
-            if from_policy or self.phase not in MISSION_PHASES:
+            if self.phase not in (Phase.APPROACH, Phase.MODEL_LEG):  # no setpoint to follow on from
                 self._start_ramp(self.leg.goal(self.kin[0]))
             self.phase = Phase.MODEL_LEG
             return
