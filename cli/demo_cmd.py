@@ -129,7 +129,8 @@ def _run(out: Path, shown: Path, track, steps, generations, workers, sitl) -> No
                f"evaluation flight (the hexacopter at a cold budget: {_gates(summary['baseline_fitness'])})")
     if fresh["seeds"]:
         click.echo(f"both retrained from scratch with {len(fresh['seeds'])} fresh seed(s): best body "
-                   f"{_gate_list(fresh['best']['fitness'])}, standard hexacopter {_gate_list(fresh['baseline']['fitness'])}")
+                   f"{_gate_list(fresh['best']['fitness'])}, "
+                   f"standard hexacopter {_gate_list(fresh['baseline']['fitness'])}")
     click.secho("What this shows: the whole pipeline on one track in minutes. What it does not: one short run "
                 "with one retraining per body is no significance test, so it cannot say whether the evolved "
                 "body is better than the hexacopter; docs/results.md has runs that test that.", fg="yellow")
@@ -150,7 +151,8 @@ def _run(out: Path, shown: Path, track, steps, generations, workers, sitl) -> No
     best_dir = out / "best"
     (best_dir / "evolution.json").write_bytes((selected / "evolution.json").read_bytes())
     ev = evaluate(best_dir)
-    save_track_png(Track.load(track), out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds)
+    save_track_png(Track.load(track), out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds,
+                   dt=ev.dt)
     click.echo(f"evaluation flight (12 s from the start): {_gates(ev.gates)}, {_lap(ev.lap_time)}, "
                f"{'crashed (' + ev.crash.replace('_', ' ') + ')' if ev.crashed else 'no crash'}; "
                f"trajectory -> {shown / 'best-flight.png'}")

@@ -45,7 +45,7 @@ def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
         _, trk = resolve_inputs("hexacopter", trk)
         with output_file(png, force=force, suffixes=PNG) as tmp:
             save_track_png(trk, tmp, trajectory=result.trajectory, speeds=result.speeds, subtitle=_outcome(result),
-                           dt=_dt())
+                           dt=result.dt)
         data["png"] = png
     emit(data, as_json, lambda d: click.echo(
         f"gates {d['gates']}  lap time {d['lap_time'] if d['lap_time'] is None else round(d['lap_time'], 2)} s  "
@@ -53,16 +53,9 @@ def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
         f"crashed {d['crashed']} ({d['crash']})"))
 
 
-def _dt() -> float:
-    """Seconds per step of the evaluation flight (its trajectory has one sample per step)."""
-    from hexsitl.learning.evaluate import evaluation_config
-
-    return evaluation_config("realistic").physics.dt
-
-
 def _outcome(result) -> str:
     """The flight's result in words, for the figure's title."""
-    seconds = result.steps * _dt()
+    seconds = result.steps * result.dt
     words = {"timeout": "no crash (the 12 s flight ran out)", "finished": "no crash, finished the track",
              "nonfinite": "non-finite state", "none": "no crash"}
     reason = words.get(result.crash, result.crash.replace("_", " "))

@@ -382,7 +382,7 @@ def test_evaluate_outcome_in_words():
 
     from hexsitl.cli.evaluate_cmd import _outcome
 
-    flight = SimpleNamespace(gates=6, lap_time=7.47, crashed=False, crash="timeout", steps=1200)
+    flight = SimpleNamespace(gates=6, lap_time=7.47, crashed=False, crash="timeout", steps=1200, dt=0.01)
     assert _outcome(flight) == "6 gates in 12.00 s, lap 7.47 s; no crash (the 12 s flight ran out)"
-    crash = SimpleNamespace(gates=0, lap_time=None, crashed=True, crash="out_of_bounds", steps=19)
+    crash = SimpleNamespace(gates=0, lap_time=None, crashed=True, crash="out_of_bounds", steps=19, dt=0.01)
     assert _outcome(crash) == "0 gates in 0.19 s; crashed (out of bounds)"

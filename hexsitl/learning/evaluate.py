@@ -21,7 +21,8 @@ class EvalResult:
     gates: gates passed within the episode (0 on a crash if crash_means_zero); lap_time: mean
     lap time (s) or None; max_reward: best training-episode return (None without a record);
     episode_return: return of the evaluation episode; crashed and crash (reason);
-    trajectory (T, 3) NED positions and speeds (T,) m/s for plotting.
+    trajectory (T, 3) NED positions and speeds (T,) m/s for plotting, one sample per step of dt
+    seconds (the flight's control period).
     """
 
     gates: int
@@ -33,6 +34,7 @@ class EvalResult:
     steps: int
     trajectory: np.ndarray = field(repr=False)
     speeds: np.ndarray = field(repr=False)
+    dt: float = 0.01
 
     def to_dict(self) -> dict:
         return {"gates": self.gates, "lap_time": self.lap_time, "max_reward": self.max_reward,
@@ -124,4 +126,5 @@ def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None
     gates = 0 if (crashed and crash_means_zero) else int(out.ep_gates[0])
     lap = float(out.ep_lap_time[0])
     return EvalResult(gates, lap if lap == lap else None, max_reward, crashed, reason.name.lower(),
-                      float(out.ep_return[0]), int(out.ep_length[0]), positions, speeds)
+                      float(out.ep_return[0]), int(out.ep_length[0]), positions, speeds,
+                      float(config.physics.dt))
