@@ -45,6 +45,8 @@ def bench_fast_mode(policy, seconds: float) -> dict:
 
     server = build_server(policy, gcs="udpout:127.0.0.1:9", api=None, speed=0.0)
     v = server.vehicle
+    assert v.params.set("HX_MIS_LOOP", 1) is None  # laps for the whole measurement (missions fly once by default)
+    v.param_changed("HX_MIS_LOOP")
     try:
         v.arm()
         v.takeoff(2.0)

@@ -3,8 +3,10 @@
     hexsitl sitl --policy policy.onnx &                      # sends to udp 14550
     python examples/sitl_fly_mission.py --track circle --gates 8
 
-Uploads the track's gates as waypoints, arms, takes off to 2 m, starts the mission, prints each
-MISSION_ITEM_REACHED, then holds, lands and waits for the vehicle to disarm.
+Uploads the track's gates as waypoints, sets the mission to repeat (HX_MIS_LOOP = 1, an INT32
+parameter sent bytewise as PX4 does) when more gates are asked for than the track has, arms, takes
+off to 2 m, starts the mission, prints each MISSION_ITEM_REACHED, then holds, lands and waits for
+the vehicle to disarm.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import struct
 
 os.environ["MAVLINK20"] = "1"
 
@@ -43,6 +46,16 @@ def upload(m, track, home):
                                     -g.position[2], 0)
 
 
+def set_int_param(m, name: str, value: int) -> None:
+    """PARAM_SET of an INT32 parameter: its 4 bytes travel in the float field (bytewise encoding)."""
+    as_float = struct.unpack("<f", struct.pack("<i", value))[0]
+    m.mav.param_set_send(1, 1, name.encode(), as_float, 6)  # 6: MAV_PARAM_TYPE_INT32
+    msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=3,
+                       condition=f"PARAM_VALUE.param_id=='{name}'")
+    echoed = None if msg is None else struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
+    print(f"{name} = {echoed}")
+
+
 def wait_mode(m, sub, armed=True, timeout=30):
     m.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout,
                  condition=f"HEARTBEAT.custom_mode>>24=={sub} and (HEARTBEAT.base_mode & 128)=={128 if armed else 0}")
@@ -57,7 +70,10 @@ def main():
     args = ap.parse_args()
     m = mavutil.mavlink_connection(args.connect, source_system=255, source_component=190)
     print("vehicle:", m.wait_heartbeat(timeout=30))
-    upload(m, load_track(args.track), Home.parse(args.home))
+    track = load_track(args.track)
+    upload(m, track, Home.parse(args.home))
+    if args.gates > track.n_gates:
+        set_int_param(m, "HX_MIS_LOOP", 1)  # missions are flown once by default, as PX4 flies them
     command(m, 400, 1)  # arm
     command(m, 22, 0, 0, 0, math.nan, 0, 0, Home.parse(args.home).alt + 2.0)  # takeoff to 2 m
     wait_mode(m, SUB["hold"])
