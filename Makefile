@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 # `hexsitl train --threads auto` picks its own count, and the C side does not read this.
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: install demo test bench clean
+.PHONY: install demo lint test bench clean
 
 $(BIN)/hexsitl: pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -20,6 +20,10 @@ install: $(BIN)/hexsitl
 
 demo: install
 	$(BIN)/hexsitl demo --force
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 test: install
 	$(BIN)/python -m pytest -q

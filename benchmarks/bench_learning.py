@@ -70,7 +70,8 @@ def main(argv=None):
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"{summary['seeds_reaching_target']}/{len(results)} seeds reached {args.target} gates within {args.minutes} min")
+        print(f"{summary['seeds_reaching_target']}/{len(results)} seeds reached {args.target} gates "
+              f"within {args.minutes} min")
     return summary
 
 

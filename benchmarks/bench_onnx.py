@@ -61,7 +61,8 @@ def main(argv=None):
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
-        print(f"{'batch':>6} {'onnxruntime':>14} {'torch (SB3)':>14} {'onnx obs/s':>12} {'torch obs/s':>12} {'ratio':>6}")
+        print(f"{'batch':>6} {'onnxruntime':>14} {'torch (SB3)':>14} {'onnx obs/s':>12} {'torch obs/s':>12} "
+              f"{'ratio':>6}")
         for r in rows:
             print(f"{r['batch']:>6} {r['onnx_us']:>11.1f} us {r['torch_us']:>11.1f} us {r['onnx_obs_per_s']:>12,.0f} "
                   f"{r['torch_obs_per_s']:>12,.0f} {r['speedup']:>5.1f}x")

@@ -72,7 +72,8 @@ def main(argv=None):
     if args.json:
         print(json.dumps(rows, indent=2))
         return
-    print(f"{'training':<36} {'steps':>9} {'train':>6} {'train/12s':>9} {'final':>5} {'kept':>5} {'ratio':>6}  within 20%")
+    print(f"{'training':<36} {'steps':>9} {'train':>6} {'train/12s':>9} {'final':>5} {'kept':>5} {'ratio':>6}  "
+          "within 20%")
     for r in rows:
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}"
         print(f"{r['training']:<36} {r['steps'] / 1e6:>8.1f}M {r['train_gates']:>6.1f} {r['train_rate_12s']:>9.1f} "

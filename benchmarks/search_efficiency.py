@@ -51,7 +51,8 @@ def main(argv=None):
         print(f"{r['run']}: {r['track']}, seed {r['seed']}, {mode}, {r['steps'] / 1e6:g} M per cold training")
         print(f"  {'gen':>3} {'CPU-h':>6} {'env steps':>10} {'best':>5} {'mean':>6} {'best/CPU-h':>10}")
         for g in r["generations"]:
-            print(f"  {g['generation']:>3} {g['cpu_hours']:>6.2f} {g['env_steps'] / 1e6:>9.1f}M {g['best_fitness']:>5g} "
+            print(f"  {g['generation']:>3} {g['cpu_hours']:>6.2f} {g['env_steps'] / 1e6:>9.1f}M "
+                  f"{g['best_fitness']:>5g} "
                   f"{g['mean_fitness']:>6.2f} {g['best_per_cpu_hour']:>10.1f}")
 
 

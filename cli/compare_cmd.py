@@ -74,7 +74,8 @@ def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, ev
     execution = ExecutionConfig(backend=backend, workers=workers, address=address)
     if resume_dir is not None:
         if force:
-            raise ConfigError("--force replaces an --out folder; a --resume continues a comparison and replaces nothing")
+            raise ConfigError("--force replaces an --out folder; "
+                              "a --resume continues a comparison and replaces nothing")
         fixed = [f"--{n}" if n != "sets" else "--set" for n in ("designs", "tasks", "repeats", "steps", "physics",
                                                                   "threads", "seed", "baseline", "evaluator", "sets")
                  if ctx.get_parameter_source(n) is not click.core.ParameterSource.DEFAULT]

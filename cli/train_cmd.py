@@ -47,10 +47,12 @@ class Threads(click.ParamType):
 @click.option("--threads", type=Threads(), default="auto", show_default=True,
               help="torch threads, or auto: the cores free at the start, 1 on a busy machine, at most 2.")
 @click.option("--n-envs", type=click.IntRange(min=1), default=None, help=f"Parallel envs (default {DEFAULTS.n_envs}).")
-@click.option("--n-steps", type=click.IntRange(min=1), default=None, help=f"Rollout length per env (default {DEFAULTS.n_steps}).")
+@click.option("--n-steps", type=click.IntRange(min=1), default=None,
+              help=f"Rollout length per env (default {DEFAULTS.n_steps}).")
 @click.option("--batch-size", type=click.IntRange(min=2), default=None,
               help=f"PPO minibatch (default {DEFAULTS.batch_size}; must divide n-envs x n-steps).")
-@click.option("--epochs", type=click.IntRange(min=1), default=None, help=f"PPO epochs per update (default {DEFAULTS.n_epochs}).")
+@click.option("--epochs", type=click.IntRange(min=1), default=None,
+              help=f"PPO epochs per update (default {DEFAULTS.n_epochs}).")
 @click.option("--keep-best-every", type=click.IntRange(min=1), default=None, metavar="STEPS",
               help="Evaluate the 12 s fitness every STEPS env steps and save the best policy seen "
                    "(default: save the final policy, as the paper).")

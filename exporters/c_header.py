@@ -52,12 +52,14 @@ def header_text(weights: MlpWeights) -> str:
                "    float a[HEXSITL_MAX_WIDTH], b[HEXSITL_MAX_WIDTH];\n"
                "    for (int i = 0; i < HEXSITL_N_OBS; ++i) {\n"
                "        float z = (obs[i] - hexsitl_obs_mean[i]) * hexsitl_obs_inv_std[i];\n"
-               "        a[i] = z > hexsitl_obs_clip ? hexsitl_obs_clip : (z < -hexsitl_obs_clip ? -hexsitl_obs_clip : z);\n"
+               "        a[i] = z > hexsitl_obs_clip ? hexsitl_obs_clip"
+               " : (z < -hexsitl_obs_clip ? -hexsitl_obs_clip : z);\n"
                "    }\n")
     src, dst = "a", "b"
     for i, (W, _) in enumerate(weights.layers):
         last = i == len(weights.layers) - 1
-        out.append(f"    hexsitl_dense(hexsitl_W{i}, hexsitl_b{i}, {src}, {W.shape[1]}, {dst}, {W.shape[0]}, {0 if last else 1});\n")
+        out.append(f"    hexsitl_dense(hexsitl_W{i}, hexsitl_b{i}, {src}, {W.shape[1]}, {dst}, {W.shape[0]}, "
+                   f"{0 if last else 1});\n")
         src, dst = dst, src
     lo, hi = (_float(v) for v in actions.COMMAND_RANGE)
     out.append(f"    /* the action mapping of hexsitl.actions: {actions.MAPPING} */\n"

@@ -51,7 +51,8 @@ def weights_from_run(run_dir) -> MlpWeights:
 
     pol = SB3Policy(run_dir)
     sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in pol.model.policy.state_dict().items()}
-    hidden = sorted({int(k.split(".")[2]) for k in sd if k.startswith("mlp_extractor.policy_net.") and k.endswith(".weight")})
+    hidden = sorted({int(k.split(".")[2]) for k in sd
+                     if k.startswith("mlp_extractor.policy_net.") and k.endswith(".weight")})
     layers = [(sd[f"mlp_extractor.policy_net.{i}.weight"], sd[f"mlp_extractor.policy_net.{i}.bias"]) for i in hidden]
     layers.append((sd["action_net.weight"], sd["action_net.bias"]))
     n = pol.norm

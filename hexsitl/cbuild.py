@@ -43,7 +43,9 @@ from hexsitl.errors import SimulationError
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not POSIX: os.replace alone keeps loads safe
-    fcntl = None
+    _HAVE_FCNTL = False
+else:
+    _HAVE_FCNTL = True
 
 #: flags for every native build: optimise, keep IEEE semantics except errno and trapping (which
 #: would stop vectorisation of sqrt and selects), honour `#pragma omp simd` (no OpenMP runtime:
@@ -194,7 +196,7 @@ def key_lock(folder: Path, stem: str, blocking: bool = True):
     """Hold the lock of one cache key; yields False (without holding it) when `blocking` is
     False and another process holds it. A lock file that `clear_cache` removed while this
     process waited is noticed (its inode changed) and the new one taken instead."""
-    if fcntl is None:  # pragma: no cover
+    if not _HAVE_FCNTL:  # pragma: no cover
         yield True
         return
     path = folder / f"{stem}{LOCK_SUFFIX}"
@@ -398,6 +400,7 @@ def cache_info() -> CacheInfo:
         total += size
         if path.name.endswith(LIBRARY_SUFFIX) and not path.name.startswith("."):
             stem = _stem_of(path)
+            assert stem is not None  # a library's name always holds its stem
             size += _size(folder / f"{stem}{SOURCES_SUFFIX}")
             entries.append(CacheEntry(stem.rsplit("-", 1)[0], path, size, path.stat().st_mtime))
         elif path.name.startswith("."):

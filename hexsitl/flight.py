@@ -50,5 +50,6 @@ def fly_setpoints(airframe, setpoints, seconds_each: float = 4.0,
     last = len(setpoints) - 1
     seg = slice(last * steps, None)
     above = np.flatnonzero(err[seg] > 0.05)
-    settle = None if above.size and above[-1] == steps - 1 else (0.0 if not above.size else float((above[-1] + 1) * config.dt))
+    settle = (None if above.size and above[-1] == steps - 1
+              else (0.0 if not above.size else float((above[-1] + 1) * config.dt)))
     return SetpointFlight(times, pos, sps, float(err[-1]), settle)

@@ -21,12 +21,17 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from hexsitl import __version__
 from hexsitl.actions import COMMAND_RANGE, MAPPING
 from hexsitl.errors import FileFormatError, HexsitlError
 from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.observation import OBS_FRAMES, OBS_LAYOUT, OBS_NAMES, OBS_SIZE, OBS_UNITS
+
+if TYPE_CHECKING:
+    from hexsitl.models.airframe import Airframe
+    from hexsitl.tracks import Track
 
 INPUT_NAME = "obs"
 OUTPUT_NAME = "motor_commands"
@@ -108,8 +113,8 @@ class PolicyMetadata:
 
     n_rotors: int
     physics: PhysicsConfig
-    airframe: object | None = None
-    track: object | None = None
+    airframe: Airframe | None = None
+    track: Track | None = None
     version: str = __version__
     training: dict | None = dataclasses.field(default=None, compare=False)
 
@@ -193,7 +198,7 @@ def _check_action(path, text: str | None, n_outputs: int) -> None:
         raise _fail(path, KEY_ACTION, f"says {size} motor commands but output '{OUTPUT_NAME}' has {n_outputs}")
 
 
-def _airframe(path, text: str | None, n_outputs: int):
+def _airframe(path, text: str | None, n_outputs: int) -> Airframe | None:
     if text is None:
         return None
     from hexsitl.models.airframe import Airframe
@@ -246,7 +251,7 @@ def _physics(path, text: str | None, rate_text: str | None) -> PhysicsConfig:
     return config
 
 
-def _track(path, text: str | None):
+def _track(path, text: str | None) -> Track | None:
     if not text:
         return None
     from hexsitl.tracks import Track, list_tracks, load_track

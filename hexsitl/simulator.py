@@ -17,7 +17,7 @@ import numbers
 import warnings
 from collections.abc import Sequence
 from functools import cache
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -32,6 +32,13 @@ from hexsitl.models.dynamics import (
     state_names,
     state_size,
 )
+
+if TYPE_CHECKING:
+    from _ctypes import CFuncPtr
+
+    import casadi as ca
+
+    from hexsitl.cbuild import Compiler
 
 
 class CompiledKernel(NamedTuple):
@@ -77,23 +84,26 @@ class Simulator:
             raise ConfigError(f"all airframes in a batch need the same rotor count, got {counts}")
         if isinstance(threads, bool) or not isinstance(threads, numbers.Integral) or threads < 1:
             raise ConfigError(f"threads must be a positive integer, got {threads!r}")
-        self._config = config if config is not None else PhysicsConfig()
+        self._config: PhysicsConfig = config if config is not None else PhysicsConfig()
         if not isinstance(self._config, PhysicsConfig):
             raise ConfigError(f"config must be a PhysicsConfig, got {type(config).__name__}")
-        self._n_rotors = counts[0]
-        self._threads = int(threads)
-        self._exact = bool(exact)
-        self._airframes = list(bodies)
-        self._params = _param_rows(bodies, self._config)
-        self._packed = None  # parameters in the C loop's chunk layout, built with the library
-        self._nx = state_size(self._config.physics, self._n_rotors)
-        self._invalid = np.zeros(len(bodies), dtype=np.uint8)
+        self._n_rotors: int = counts[0]
+        self._threads: int = int(threads)
+        self._exact: bool = bool(exact)
+        self._airframes: list[Airframe] = list(bodies)
+        self._params: np.ndarray = _param_rows(bodies, self._config)
+        # parameters in the C loop's chunk layout, built with the library
+        self._packed: np.ndarray | None = None
+        self._nx: int = state_size(self._config.physics, self._n_rotors)
+        self._invalid: np.ndarray = np.zeros(len(bodies), dtype=np.uint8)
+        self._batch: CFuncPtr | None
+        self._chunk: int
         self._batch, self._chunk = _compiled_batch(self._config, self._n_rotors, self._exact)
         if self._batch is not None:
             self._packed = pack_params(self._params, self._chunk)
-            self._packed_ptr = self._packed.ctypes.data  # both arrays live as long as self
-            self._invalid_ptr = self._invalid.ctypes.data
-        self._mapped: dict[int, object] = {}
+            self._packed_ptr: int = self._packed.ctypes.data  # both arrays live as long as self
+            self._invalid_ptr: int = self._invalid.ctypes.data
+        self._mapped: dict[int, ca.Function] = {}  # batch size -> mapped CasADi step
         if self._batch is None:
             warnings.warn("no C compiler available (or HEXSITL_NO_COMPILER is set): hexsitl "
                           "steps bodies with CasADi's evaluator, which is much slower",
@@ -131,10 +141,11 @@ class Simulator:
     @property
     def kernel(self) -> CompiledKernel | None:
         """The compiled batch and the packed parameters it reads; None on the CasADi fallback."""
-        if self._batch is None:
+        if self._batch is None or self._packed is None:  # the two are set together, with the library
             return None
-        return CompiledKernel(ctypes.cast(self._batch, ctypes.c_void_p).value, self._chunk,
-                              self._packed)
+        address = ctypes.cast(self._batch, ctypes.c_void_p).value
+        assert address is not None  # a loaded symbol is never NULL
+        return CompiledKernel(address, self._chunk, self._packed)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -291,7 +302,7 @@ def _param_rows(bodies: Sequence[Airframe], config: PhysicsConfig) -> np.ndarray
     return out
 
 
-def _compiled_batch(config: PhysicsConfig, n_rotors: int, exact: bool):
+def _compiled_batch(config: PhysicsConfig, n_rotors: int, exact: bool) -> tuple[CFuncPtr | None, int]:
     """(ctypes packed-batch function, chunk) for (config, n), or (None, 0) without a compiler."""
     from hexsitl import cbuild
 
@@ -300,7 +311,7 @@ def _compiled_batch(config: PhysicsConfig, n_rotors: int, exact: bool):
 
 
 @cache
-def _build(config: PhysicsConfig, n_rotors: int, exact: bool, compiler):
+def _build(config: PhysicsConfig, n_rotors: int, exact: bool, compiler: Compiler) -> tuple[CFuncPtr, int]:
     from hexsitl import cbuild, codegen
 
     generated = codegen.step_source(config, n_rotors, exact=exact)

@@ -108,7 +108,8 @@ class Airframe:
     @classmethod
     def standard(cls, n_arms: int = 6, propeller: str = DEFAULT_PROPELLER) -> Airframe:
         """The conventional multirotor with n equal arms (hexacopter for n = 6)."""
-        return cls.from_genome(standard_genome(n_arms), propeller, name="hexacopter" if n_arms == 6 else f"standard{n_arms}")
+        return cls.from_genome(standard_genome(n_arms), propeller,
+                               name="hexacopter" if n_arms == 6 else f"standard{n_arms}")
 
     @classmethod
     def load(cls, name_or_path, allow_collisions: bool | None = None) -> Airframe:

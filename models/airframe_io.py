@@ -130,7 +130,8 @@ def _parse_arm(path, k: int, arm: dict) -> list[float]:
         if not math.isfinite(value):
             raise AirframeFileError(path, where, f"must be finite, allowed range [{lo:g}, {hi:g}] {unit}")
         if not lo <= value <= hi:
-            raise AirframeFileError(path, where, f"{value:g} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}")
+            raise AirframeFileError(path, where,
+                                    f"{value:g} {unit} is outside the allowed range [{lo:g}, {hi:g}] {unit}")
         row.append(value)
     return row
 

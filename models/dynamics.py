@@ -313,6 +313,7 @@ def linearise(physics, n_rotors: int, x0, u0, p) -> tuple[np.ndarray, np.ndarray
     f = continuous_dynamics(physics, n_rotors)
     x, u, ps = _symbols(Physics.parse(physics), n_rotors)
     xdot = f(x, u, ps)
-    jac = ca.Function(f"hexsitl_{Physics.parse(physics).value}_jacobian{n_rotors}", [x, u, ps], [ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
+    jac = ca.Function(f"hexsitl_{Physics.parse(physics).value}_jacobian{n_rotors}", [x, u, ps],
+                      [ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
     A, B = jac(x0, u0, p)
     return np.array(A), np.array(B)

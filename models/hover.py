@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass, field
 from enum import Enum
 from functools import cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -162,7 +163,7 @@ def _solver(n: int) -> ca.Function:
     g = ca.vertcat(bm @ u, ca.dot(f, f), f)
     quiet = {"print_time": False, "print_header": False, "print_iteration": False,
              "print_status": False}
-    opts = {**quiet, "qpsol": "qrqp", "convexify_strategy": "eigen-clip", "max_iter": 50,
+    opts: dict[str, Any] = {**quiet, "qpsol": "qrqp", "convexify_strategy": "eigen-clip", "max_iter": 50,
             "tol_pr": 1e-12, "tol_du": 1e-10, "error_on_fail": False,
             "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False}}
     return ca.nlpsol(f"hexsitl_hover_{n}", "sqpmethod", {"x": u, "p": p, "f": obj, "g": g}, opts)
@@ -189,7 +190,7 @@ _UP = np.array([0.0, 0.0, -1.0])
 
 def _distinct(starts) -> list:
     """The starts without near-duplicates (order kept)."""
-    out = []
+    out: list[np.ndarray] = []
     for s in starts:
         if all(np.max(np.abs(s - t)) > 1e-9 for t in out):
             out.append(s)

@@ -270,6 +270,6 @@ def held_error_peaks(lin: HoverLinearisation, K: np.ndarray, horizon: float) -> 
     peak_v = peak_t = 0.0
     for _ in range(int(round(horizon / lin.dt))):
         z[rest] = Acl[rest] @ z
-        peak_v = max(peak_v, np.linalg.norm(z[3:6], 2))
-        peak_t = max(peak_t, np.linalg.norm(lin.world_rotation[0:2] @ z, 2))
+        peak_v = max(peak_v, float(np.linalg.norm(z[3:6], 2)))
+        peak_t = max(peak_t, float(np.linalg.norm(lin.world_rotation[0:2] @ z, 2)))
     return peak_v, peak_t

@@ -56,7 +56,8 @@ def test_from_genome_attributes_and_shapes(n):
 
 
 def test_geometry_convention_hand_picked_genes():
-    """r = l (cos th_a cos psi_a, cos th_a sin psi_a, sin th_a), d = (sin th_m cos psi_m, sin th_m sin psi_m, -cos th_m)."""
+    """r = l (cos th_a cos psi_a, cos th_a sin psi_a, sin th_a),
+    d = (sin th_m cos psi_m, sin th_m sin psi_m, -cos th_m)."""
     genome = [arm(0.3, PI / 2, PI / 6, PI, PI / 2, cw=0),   # right, 30 deg below; thrust backwards
               arm(0.2, 0.0, 0.0, 0.0, 0.0, cw=1),           # forward, level; thrust up (-z)
               arm(0.1, -PI / 2, -PI / 2, PI / 2, PI / 4, cw=0.7)]  # straight up; thrust 45 deg right-up

@@ -180,8 +180,8 @@ def test_batch_equals_single_commands(hexacopter):
 
 
 # ---- the acceptance: 1 m steps settle within 5 cm ------------------------------------
-@pytest.mark.parametrize("name,config", [("hexacopter", REALISTIC), ("tilted", REALISTIC),
-                                         ("hexacopter", PAPER)], ids=["hexa-realistic", "tilted-realistic", "hexa-paper"])
+@pytest.mark.parametrize("name,config", [("hexacopter", REALISTIC), ("tilted", REALISTIC), ("hexacopter", PAPER)],
+                         ids=["hexa-realistic", "tilted-realistic", "hexa-paper"])
 def test_one_metre_steps_settle_within_5cm(name, config):
     body = Airframe.load(name)
     ctrl = PositionController(body, config)

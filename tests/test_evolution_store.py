@@ -1,4 +1,5 @@
-"""Tests of the SQLite run store: round trips, WAL readers during writes, and clear errors for foreign or corrupt files."""
+"""Tests of the SQLite run store: round trips, WAL readers during writes, and clear errors for foreign or corrupt
+files."""
 
 from __future__ import annotations
 

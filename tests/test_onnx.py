@@ -148,7 +148,8 @@ def test_c_observation_builder_equals_numpy(tmp_path):
     header = resources.files("hexsitl.exporters") / "c" / "hexsitl_observation.h"
     shutil.copy(str(header), tmp_path / "hexsitl_observation.h")
     (tmp_path / "main.c").write_text(_OBS_MAIN)
-    subprocess.run(["gcc", "-O2", "-I", str(tmp_path), str(tmp_path / "main.c"), "-lm", "-o", str(tmp_path / "obs")], check=True)
+    subprocess.run(["gcc", "-O2", "-I", str(tmp_path), str(tmp_path / "main.c"), "-lm", "-o", str(tmp_path / "obs")],
+                   check=True)
     rng = np.random.default_rng(1)
     n = 200
     states = np.zeros((n, 12))
@@ -158,9 +159,11 @@ def test_c_observation_builder_equals_numpy(tmp_path):
     gates = rng.normal(0, 3, (2, 3))
     yaws = rng.uniform(-4, 4, 2)
     expected = observe(states, "paper", gates, yaws, np.zeros(n, int), loop=True)
-    lines = [" ".join(repr(float(v)) for v in np.concatenate([s, gates[0], [yaws[0]], gates[1], [yaws[1]], [1.0], np.zeros(7)]))
+    lines = [" ".join(repr(float(v))
+                      for v in np.concatenate([s, gates[0], [yaws[0]], gates[1], [yaws[1]], [1.0], np.zeros(7)]))
              for s in states]
-    out = subprocess.run([str(tmp_path / "obs")], input="\n".join(lines) + "\n", capture_output=True, text=True, check=True)
+    out = subprocess.run([str(tmp_path / "obs")], input="\n".join(lines) + "\n", capture_output=True, text=True,
+                         check=True)
     got = np.array([[float(v) for v in line.split()] for line in out.stdout.strip().splitlines()])
     np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-5)
 
@@ -186,7 +189,8 @@ def test_c_header_export_matches_onnxruntime(tiny_run, exported, tmp_path):
 
     from hexsitl.cli.main import cli
 
-    res = CliRunner().invoke(cli, ["export", "onnx", str(tiny_run), "--format", "c-header", "--out", str(tmp_path / "policy.h")])
+    res = CliRunner().invoke(cli, ["export", "onnx", str(tiny_run), "--format", "c-header",
+                                   "--out", str(tmp_path / "policy.h")])
     assert res.exit_code == 0, res.output
     (tmp_path / "main.c").write_text(_POLICY_MAIN)
     subprocess.run(["gcc", "-O2", "-std=c99", "-Wall", "-Werror", "-Wno-unused-function", "-I", str(tmp_path),

@@ -13,6 +13,7 @@ import json
 import math
 import numbers
 import os
+import sys
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -21,9 +22,9 @@ import numpy as np
 
 from hexsitl.errors import TrackError, TrackFileError
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # Python 3.10
+else:  # Python 3.10
     import tomli as tomllib
 
 SCHEMA_VERSION = 1
@@ -65,7 +66,8 @@ def _vec3(value: Any, field: str) -> Vec3:
     if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != 3:
         got = f"{len(value)} values" if isinstance(value, (list, tuple, np.ndarray)) else _kind(value)
         raise _Invalid(field, f"expected an array of 3 numbers [x, y, z] in metres, got {got}")
-    return tuple(_number(v, f"{field}[{k}]") for k, v in enumerate(value))
+    x, y, z = (_number(v, f"{field}[{k}]") for k, v in enumerate(value))
+    return x, y, z
 
 
 #: the largest gate (m) and yaw magnitude (rad) a track may give: beyond them values are typos

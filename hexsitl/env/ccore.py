@@ -22,7 +22,7 @@ import hashlib
 import re
 from functools import cache
 from importlib import resources
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from hexsitl.env.core import StepOut, batch_bodies, body_hover_starts
 from hexsitl.errors import ConfigError, SimulationError
 from hexsitl.models.dynamics import Physics
 from hexsitl.observation import OBS_SIZE, gate_observation
+
+if TYPE_CHECKING:
+    from _ctypes import CFuncPtr
 
 if cbuild.find_compiler() is None:
     raise ImportError("the compiled env core needs a C compiler (none found or HEXSITL_NO_COMPILER set)")
@@ -74,7 +77,7 @@ class Field(NamedTuple):
     type: str
     offset: int
     size: int
-    count: int
+    count: int  # type: ignore[assignment]  # the C table's name; shadows tuple.count on purpose
 
 
 def parse_fields(text: str) -> list[tuple[str, str, int]]:
@@ -125,10 +128,10 @@ _Env = mirror(_ENTRIES)
 
 
 class _Library(NamedTuple):
-    step: object
-    reset: object
-    observe: object
-    euler: object
+    step: CFuncPtr
+    reset: CFuncPtr
+    observe: CFuncPtr
+    euler: CFuncPtr
     block: int  # envs per block of a step (HXE_BLOCK)
 
 
@@ -183,7 +186,8 @@ def _library() -> _Library:
         fn = getattr(lib, prefix + name)
         fn.argtypes, fn.restype = args, res
         fns.append(fn)
-    return _Library(*fns, block=constants["block"])
+    step, reset, observe, euler = fns
+    return _Library(step, reset, observe, euler, block=constants["block"])
 
 
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
@@ -291,7 +295,7 @@ class CompiledRaceCore:
                         "gate_half": np.ascontiguousarray(tr.gate_sizes, dtype=float) / 2,
                         "gate_next": np.ascontiguousarray(nxt_obs[:, 12:16])}
 
-    def _describe(self, physics_address: int) -> _Env:
+    def _describe(self, physics_address: int) -> ctypes.Structure:  # an _Env
         cfg, tr, s = self.config, self.track, self.config.start
         lo, hi = cfg.bounds(tr)
         for name in ("position", "velocity", "attitude", "rates"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, replace
 from enum import IntEnum
+from typing import Any
 
 from hexsitl.errors import ConfigError
 from hexsitl.models.dynamics import Physics, PhysicsConfig
@@ -111,7 +112,7 @@ class EnvConfig:
         d = dict(d)
         phys = dict(d.pop("physics"))
         phys["drag"] = tuple(phys.get("drag", (4.85e-5, 7.28e-5)))
-        start = {k: tuple(v) if isinstance(v, list) else v for k, v in d.pop("start").items()}
+        start: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.pop("start").items()}
         if "bounds_margin" in d:
             d["bounds_margin"] = tuple(d["bounds_margin"])
         return cls(physics=PhysicsConfig(**phys), start=StartConfig(**start), **d)

@@ -179,11 +179,9 @@ class NumpyRaceCore:
         laps = self.laps[idx]
         with np.errstate(invalid="ignore", divide="ignore"):
             lap_time = np.where(laps > 0, self.lap_time_sum[idx] / np.maximum(laps, 1), np.nan)
-        out = StepOut(None, reward, terminated, truncated, idx, terminal_obs,
-                      self.ep_return[idx].copy(), self.t[idx].copy(), self.gates[idx].copy(),
-                      laps.copy(), lap_time, reason[idx])
+        ended = (self.ep_return[idx].copy(), self.t[idx].copy(), self.gates[idx].copy(),
+                 laps.copy(), lap_time, reason[idx])  # taken before the auto-reset below
         if idx.size:
             self.episode[idx] += 1
             self._start(idx)
-        out.obs = self.observe()
-        return out
+        return StepOut(self.observe(), reward, terminated, truncated, idx, terminal_obs, *ended)

@@ -258,5 +258,5 @@ def _finite(x) -> bool:
         return False
 
 
-__all__ = ["SECONDARY", "check_plugin_call", "check_plugins", "clean_dir", "load_plugin", "run_task", "set_thread_count", "train_and_evaluate",
-           "unpack_artefacts"]
+__all__ = ["SECONDARY", "check_plugin_call", "check_plugins", "clean_dir", "load_plugin", "run_task",
+           "set_thread_count", "train_and_evaluate", "unpack_artefacts"]
