@@ -27,15 +27,23 @@ def _speed(value: str | None) -> float | None:
 
 
 @click.command()
-@click.option("--model", default=None, help="Airframe name or TOML file (optional when the policy's metadata carries it).")
+@click.option("--model", default=None,
+              help="Airframe name or TOML file (optional when the policy's metadata carries it).")
 @click.option("--policy", required=True, type=click.Path(dir_okay=False, path_type=Path), help="ONNX policy file.")
-@click.option("--track", default=None, help="Track name or file: the mission until one is uploaded (default: the policy's track).")
-@click.option("--gcs", default="udpout:127.0.0.1:14550", show_default=True, help="Ground-station link (udpout:/udpin:HOST:PORT, 'none' to disable).")
-@click.option("--api", default="udpout:127.0.0.1:14540", show_default=True, help="Offboard-API link, e.g. MAVSDK ('none' to disable).")
+@click.option("--track", default=None,
+              help="Track name or file: the mission until one is uploaded (default: the policy's track).")
+@click.option("--gcs", default="udpout:127.0.0.1:14550", show_default=True,
+              help="Ground-station link (udpout:/udpin:HOST:PORT, 'none' to disable).")
+@click.option("--api", default="udpout:127.0.0.1:14540", show_default=True,
+              help="Offboard-API link, e.g. MAVSDK ('none' to disable).")
 @click.option("--home", default="52.334,4.865,0", show_default=True, help="Home LAT,LON,ALT (deg, deg, m AMSL).")
-@click.option("--speed", default=None, help="Real-time factor, or 'max' (as fast as possible, for tests). Default: 1 (or the persisted SIM_SPEED).")
-@click.option("--signing-key", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MAVLink 2 signing key file: unsigned commands and writes are then ignored.")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="New flight log (JSON lines, written live); parameters persist next to it.")
+@click.option("--speed", default=None,
+              help="Real-time factor, or 'max' (as fast as possible, for tests). "
+                   "Default: 1 (or the persisted HX_SIM_SPEED).")
+@click.option("--signing-key", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="MAVLink 2 signing key file: unsigned commands and writes are then ignored.")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
+              help="New flight log (JSON lines, written live); parameters persist next to it.")
 @force_option("the --log file")
 @click.option("--duration", type=Finite(min=0), default=None, help="Stop after this many simulated seconds.")
 @click.option("--pilot", type=click.Choice(["auto", "policy", "model"]), default=None,

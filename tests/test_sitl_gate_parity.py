@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hexsitl.models.airframe import Airframe
-from hexsitl.models.dynamics import PhysicsConfig
-from hexsitl.tracks import load_track
 
 from hexsitl.env.config import CrashReason, EnvConfig, StartConfig
 from hexsitl.env.core import NumpyRaceCore
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.sitl.gates import GateTracker
+from hexsitl.tracks import load_track
 
 POLICY = Path(__file__).parent / "fixtures" / "sitl_policy.onnx"
 DT = 0.01

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import random
+import re
 import socket
 import struct
 import subprocess
@@ -113,7 +114,8 @@ def _absurd_frames(rng: random.Random, n: int) -> list:
         cls = rng.choice(classes)
         mav.srcSystem = rng.randint(0, 255)
         args = []
-        for name, ftype, length in zip(cls.fieldnames, cls.fieldtypes, [cls.array_lengths[cls.ordered_fieldnames.index(f)] for f in cls.fieldnames]):
+        lengths = [cls.array_lengths[cls.ordered_fieldnames.index(f)] for f in cls.fieldnames]
+        for name, ftype, length in zip(cls.fieldnames, cls.fieldtypes, lengths):
             if name in ("target_system",):
                 args.append(rng.choice([0, 1, 1, 2, 255]))
                 continue
@@ -123,10 +125,10 @@ def _absurd_frames(rng: random.Random, n: int) -> list:
             if ftype == "char":
                 args.append(bytes(rng.getrandbits(8) for _ in range(length or 1)))
                 continue
-            def value():
+            def value(ftype=ftype):
                 if ftype in ("float", "double"):
                     return rng.choice([math.nan, math.inf, -math.inf, 1e38, -1e38, 0.0, rng.uniform(-1e6, 1e6)])
-                bits = int(ftype.strip("uint_t") or 8) if ftype != "char" else 8
+                bits = int(re.sub(r"\D", "", ftype) or 8) if ftype != "char" else 8
                 lo, hi = (0, 2**bits - 1) if ftype.startswith("u") else (-2 ** (bits - 1), 2 ** (bits - 1) - 1)
                 return rng.choice([lo, hi, 0, 1, rng.randint(lo, hi)])
             args.append([value() for _ in range(length)] if length else value())

@@ -15,8 +15,6 @@ pytest.importorskip("onnxruntime")
 pytest.importorskip("pymavlink")
 
 from hexsitl.models.control import PositionController  # noqa: E402
-from hexsitl.tracks import load_track  # noqa: E402
-
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
@@ -27,6 +25,7 @@ from hexsitl.sitl.pilot import OnnxPilot  # noqa: E402
 from hexsitl.sitl.pilots import Envelope, Pilot, PilotMode, plan_legs  # noqa: E402
 from hexsitl.sitl.preflight import check_policy  # noqa: E402
 from hexsitl.sitl.vehicle import Vehicle  # noqa: E402
+from hexsitl.tracks import load_track  # noqa: E402
 
 FIXTURES = Path(__file__).parent / "fixtures"
 POLICY, UNDERTRAINED = FIXTURES / "sitl_policy.onnx", FIXTURES / "sitl_policy_undertrained.onnx"

@@ -15,8 +15,8 @@ pytest.importorskip("pymavlink")
 
 from hexsitl.errors import ConfigError, FileFormatError  # noqa: E402
 from hexsitl.sitl.battery import Battery, BatteryConfig  # noqa: E402
-from hexsitl.sitl.geo import WGS84_A, WGS84_E2, Home  # noqa: E402
 from hexsitl.sitl.gates import GateTracker  # noqa: E402
+from hexsitl.sitl.geo import WGS84_A, WGS84_E2, Home  # noqa: E402
 from hexsitl.sitl.link import Endpoint, Link, load_signing_key  # noqa: E402
 from hexsitl.sitl.mavlink import dialect  # noqa: E402
 from hexsitl.sitl.mission import Mission, MissionItem, MissionRejected  # noqa: E402
@@ -102,7 +102,8 @@ def test_mission_yaw_from_direction_and_end_action():
     assert m.track.gate_yaws == pytest.approx([math.pi / 2, math.pi, math.pi], abs=1e-6)
     assert m.end_action == "land" and not m.track.loop
     looped = Mission.from_items(_items(pts), Home(), loop=True, world_radius=500)
-    assert looped.track.gate_yaws[2] == pytest.approx(math.atan2(-4.0, 3.0), abs=3e-3)  # towards gate 0 (1 cm quantisation)
+    # towards gate 0 (1 cm quantisation)
+    assert looped.track.gate_yaws[2] == pytest.approx(math.atan2(-4.0, 3.0), abs=3e-3)
 
 
 @pytest.mark.parametrize("case, code", [("one", 14), ("low", 12), ("far", 14), ("cmd", 3), ("frame", 2)])

@@ -16,8 +16,6 @@ pytest.importorskip("pymavlink")
 from hexsitl.models.airframe import Airframe  # noqa: E402
 from hexsitl.models.control import PositionController  # noqa: E402
 from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
-from hexsitl.tracks import load_track  # noqa: E402
-
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
 from hexsitl.sitl.mission import Mission  # noqa: E402
@@ -25,6 +23,7 @@ from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Phase, Se
 from hexsitl.sitl.params import ParamStore  # noqa: E402
 from hexsitl.sitl.pilot import OnnxPilot, read_policy_info  # noqa: E402
 from hexsitl.sitl.vehicle import GateReached, StatusText, Vehicle  # noqa: E402
+from hexsitl.tracks import load_track  # noqa: E402
 
 POLICY = Path(__file__).parent / "fixtures" / "sitl_policy.onnx"
 

@@ -14,7 +14,6 @@ from hexsitl.errors import ConfigError, FileFormatError, RunStoreError
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig
 from hexsitl.tomlio import read_toml
 
-
 CONFIG_NAME = "compare.toml"
 #: the paper's four tasks
 DEFAULT_TASKS = ("circle", "slalom", "shuttlerun", "figure8")
@@ -55,7 +54,7 @@ class Design:
 
         return Airframe.from_genome(np.array(self.genome), self.propeller, name=self.label)
 
-    def same_body(self, other: "Design") -> bool:
+    def same_body(self, other: Design) -> bool:
         return self.propeller == other.propeller and self.genome == other.genome
 
     def to_dict(self) -> dict:
@@ -182,7 +181,7 @@ class CompareConfig:
             fresh_seeds=0, crash_means_zero=self.crash_means_zero, dynamics_window=self.dynamics_window,
             train_options=self.train_options, evaluator=self.evaluator)
 
-    def replace(self, **changes) -> "CompareConfig":
+    def replace(self, **changes) -> CompareConfig:
         return dataclasses.replace(self, **changes)
 
     # ---- files ---------------------------------------------------------------------------
@@ -194,7 +193,7 @@ class CompareConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict, source=None) -> "CompareConfig":
+    def from_dict(cls, data: dict, source=None) -> CompareConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         for key in data:
             if key not in known:
@@ -215,7 +214,7 @@ class CompareConfig:
         return path
 
     @classmethod
-    def load(cls, path) -> "CompareConfig":
+    def load(cls, path) -> CompareConfig:
         path = Path(path)
         data = read_toml(path)
         try:

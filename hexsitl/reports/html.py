@@ -78,7 +78,7 @@ class Section:
     blocks: list = field(default_factory=list)
     level: int = 2
 
-    def add(self, *blocks) -> "Section":
+    def add(self, *blocks) -> Section:
         self.blocks.extend(blocks)
         return self
 

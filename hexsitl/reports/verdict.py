@@ -79,7 +79,8 @@ def verdicts(runs) -> list[Verdict]:
     initial_p = holm([math.nan if r[5] is None else r[5].p for r in rows]) if rows else np.zeros(0)
     return [Verdict(run=run.name, track=run.config.track, best=best.fresh_fitness,
                     baseline=best.fresh_baseline_fitness, initial=best.fresh_initial_fitness,
-                    vs_baseline=vb.to_dict(), vs_baseline_holm=float(p), vs_initial=None if vi is None else vi.to_dict(),
+                    vs_baseline=vb.to_dict(), vs_baseline_holm=float(p),
+                    vs_initial=None if vi is None else vi.to_dict(),
                     initial_is_best=same, initial_vs_baseline=None if ib is None else ib.to_dict(),
                     initial_vs_baseline_holm=float(q))
             for (run, best, vb, vi, same, ib), p, q in zip(rows, adjusted, initial_p)]

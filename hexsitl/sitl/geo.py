@@ -45,7 +45,7 @@ class Home:
         object.__setattr__(self, "alt", float(self.alt))
 
     @classmethod
-    def parse(cls, text: str) -> "Home":
+    def parse(cls, text: str) -> Home:
         """Parse "LAT,LON,ALT" (degrees, degrees, m AMSL) or "LAT,LON" (altitude 0)."""
         parts = [p.strip() for p in str(text).split(",")]
         if len(parts) not in (2, 3):

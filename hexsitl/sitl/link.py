@@ -43,7 +43,7 @@ class Endpoint:
     port: int
 
     @classmethod
-    def parse(cls, text: str) -> "Endpoint":
+    def parse(cls, text: str) -> Endpoint:
         parts = str(text).split(":")
         if len(parts) != 3 or parts[0] not in ("udpout", "udpin"):
             raise ConfigError(f"link must be udpout:HOST:PORT or udpin:HOST:PORT, got {text!r}")

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 #: identity of the simulated vehicle (docs/conventions.md, "MAVLink vehicle conventions")
 SYSTEM_ID = 1
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
 
 
-@lru_cache(maxsize=None)
+@cache
 def dialect():
     """The pymavlink MAVLink 2 `common` dialect module (raises MissingExtraError without pymavlink)."""
     from hexsitl.errors import require

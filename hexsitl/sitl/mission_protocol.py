@@ -63,7 +63,7 @@ class MissionProtocol:
 
     # ---- upload -------------------------------------------------------------------------------
     def on_count(self, msg, now: float, link=None) -> Reply:
-        m, peer = self.mav, _peer(msg)
+        peer = _peer(msg)
         mtype = getattr(msg, "mission_type", TYPE_MISSION)
         if mtype != TYPE_MISSION:
             return Reply([self._ack(peer, ACCEPTED if msg.count == 0 else UNSUPPORTED, mtype)])

@@ -16,9 +16,9 @@ import time
 from dataclasses import dataclass
 
 from hexsitl.sitl import commands
+from hexsitl.sitl.events import GateReached, StatusText
 from hexsitl.sitl.mavlink import COMPONENT_ID, SYSTEM_ID
 from hexsitl.sitl.telemetry import Streams
-from hexsitl.sitl.events import GateReached, StatusText
 
 log = logging.getLogger("hexsitl.sitl")
 MAX_LAG = 0.5  # s: a real-time loop further behind than this stops trying to catch up
