@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 
     import casadi as ca
 
-    from hexsitl.cbuild import Compiler
+    from hexsitl.ccompiler import Compiler
 
 
 class CompiledKernel(NamedTuple):
@@ -304,9 +304,9 @@ def _param_rows(bodies: Sequence[Airframe], config: PhysicsConfig) -> np.ndarray
 
 def _compiled_batch(config: PhysicsConfig, n_rotors: int, exact: bool) -> tuple[CFuncPtr | None, int]:
     """(ctypes packed-batch function, chunk) for (config, n), or (None, 0) without a compiler."""
-    from hexsitl import cbuild
+    from hexsitl import ccompiler
 
-    compiler = cbuild.find_compiler()
+    compiler = ccompiler.find_compiler()
     return (None, 0) if compiler is None else _build(config, n_rotors, exact, compiler)
 
 

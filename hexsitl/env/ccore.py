@@ -12,24 +12,35 @@ equal the numpy core's bit for bit; realistic-physics observations may differ by
 the last place of the Euler angles (the C core's vectorised atan2/asin vs numpy's).
 
 Importing this module raises ImportError when no C compiler is available (or
-HEXSITL_NO_COMPILER is set), so `hexsitl.env.factory.make_core` falls back to numpy.
+HEXSITL_NO_COMPILER is set), so `hexsitl.env.factory.make_core` falls back to numpy. The struct
+the C step reads, its ctypes mirror and the check of one against the other are
+`hexsitl.env.cstruct`.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
-import re
 from functools import cache
-from importlib import resources
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from hexsitl import cbuild
+from hexsitl import cbuild, ccompiler
 from hexsitl.env import core, starts
 from hexsitl.env.config import CrashReason, EnvConfig
 from hexsitl.env.core import StepOut, batch_bodies, body_hover_starts
+from hexsitl.env.cstruct import (
+    ENTRIES,
+    Env,
+    check_layout,
+    compiled_layout,
+    layout_mismatches,
+    mirror,
+    mirror_layout,
+    parse_fields,
+    read_csrc,
+)
 from hexsitl.errors import ConfigError, SimulationError
 from hexsitl.models.dynamics import Physics
 from hexsitl.observation import OBS_SIZE, gate_observation
@@ -37,12 +48,10 @@ from hexsitl.observation import OBS_SIZE, gate_observation
 if TYPE_CHECKING:
     from _ctypes import CFuncPtr
 
-if cbuild.find_compiler() is None:
+if ccompiler.find_compiler() is None:
     raise ImportError("the compiled env core needs a C compiler (none found or HEXSITL_NO_COMPILER set)")
 
 _P = ctypes.c_void_p
-_I64 = ctypes.c_int64
-_D = ctypes.c_double
 _D3 = ctypes.c_double * 3
 #: no fused multiply-adds, and no SLP vectorisation (GCC 12 forms fused multiply-add/subtract
 #: from quaternion products there even with -ffp-contract=off): numpy's rounding, op by op
@@ -51,80 +60,10 @@ _FLAGS = ("-ffp-contract=off", "-fno-tree-slp-vectorize")
 
 #: the files of the env library (hexsitl/csrc), compiled as one unit: env_core.c
 _SOURCES = ("env_core.c", "env_math.h", "env_fields.h", "pool.c")
-
-
-# ---- the struct hxe_env, from its one description (hexsitl/csrc/env_fields.h) ----------------
-class FieldKind(NamedTuple):
-    """A kind of env_fields.h: its ctypes type and the C type the library reports for it."""
-
-    ctype: object
-    c_name: str
-
-
-KINDS = {
-    "I64": FieldKind(ctypes.c_int64, "i64"), "U64": FieldKind(ctypes.c_uint64, "u64"),
-    "F64": FieldKind(ctypes.c_double, "f64"), "CF64P": FieldKind(_P, "const double*"),
-    "F64P": FieldKind(_P, "double*"), "I64P": FieldKind(_P, "int64_t*"),
-    "U8P": FieldKind(_P, "unsigned char*"), "VOIDP": FieldKind(_P, "void*"),
-}
-_ENTRY = re.compile(r"^\s*HXE_(FIELD|ARRAY)\(\s*(\w+)\s*,\s*(\w+)\s*(?:,\s*(\d+)\s*)?\)\s*$")
-
-
-class Field(NamedTuple):
-    """One field of a struct layout: name, C type of one element, offset, size (bytes), count."""
-
-    name: str
-    type: str
-    offset: int
-    size: int
-    count: int  # type: ignore[assignment]  # the C table's name; shadows tuple.count on purpose
-
-
-def parse_fields(text: str) -> list[tuple[str, str, int]]:
-    """(kind, name, count) of each HXE_FIELD / HXE_ARRAY line of env_fields.h, in order."""
-    entries = []
-    for number, line in enumerate(text.splitlines(), 1):
-        if "HXE_FIELD" not in line and "HXE_ARRAY" not in line or line.lstrip().startswith(("/*", "*")):
-            continue
-        match = _ENTRY.match(line)
-        if match is None or match[2] not in KINDS or (match[1] == "ARRAY") != bool(match[4]):
-            raise SimulationError(f"env_fields.h line {number}: cannot read {line.strip()!r}")
-        entries.append((match[2], match[3], int(match[4] or 1)))
-    return entries
-
-
-def mirror(entries) -> type[ctypes.Structure]:
-    """The ctypes Structure of (kind, name, count) entries."""
-    fields = [(name, KINDS[kind].ctype if count == 1 else KINDS[kind].ctype * count)
-              for kind, name, count in entries]
-    return type("_Env", (ctypes.Structure,), {"_fields_": fields,
-                                             "__doc__": "ctypes mirror of hxe_env (env_fields.h)"})
-
-
-def mirror_layout(struct: type[ctypes.Structure], entries) -> list[Field]:
-    """The layout of a ctypes mirror as Fields (C type names from the entries' kinds)."""
-    return [Field(name, KINDS[kind].c_name, getattr(struct, name).offset,
-                  getattr(struct, name).size, count) for kind, name, count in entries]
-
-
-def layout_mismatches(compiled: list[Field], mirrored: list[Field],
-                      compiled_size: int, mirrored_size: int) -> list[str]:
-    """Differences between the compiled struct and its mirror, field by field (empty: equal)."""
-    problems = [f"field {i}: C {c} != ctypes {m}" for i, (c, m) in enumerate(zip(compiled, mirrored))
-                if c != m]
-    if len(compiled) != len(mirrored):
-        problems.append(f"C has {len(compiled)} fields, ctypes {len(mirrored)}")
-    if compiled_size != mirrored_size:
-        problems.append(f"sizeof: C {compiled_size}, ctypes {mirrored_size}")
-    return problems
-
-
-def _csrc(name: str) -> str:
-    return (resources.files("hexsitl") / "csrc" / name).read_text()
-
-
-_ENTRIES = parse_fields(_csrc("env_fields.h"))
-_Env = mirror(_ENTRIES)
+_csrc = read_csrc
+#: the struct's entries and ctypes mirror the library is checked against and described with
+#: (read here at each call, so a test can swap them)
+_ENTRIES, _Env = ENTRIES, Env
 
 
 class _Library(NamedTuple):
@@ -133,24 +72,6 @@ class _Library(NamedTuple):
     observe: CFuncPtr
     euler: CFuncPtr
     block: int  # envs per block of a step (HXE_BLOCK)
-
-
-class _FieldInfo(ctypes.Structure):
-    _fields_ = [("name", ctypes.c_char_p), ("type", ctypes.c_char_p), ("offset", _I64),
-                ("size", _I64), ("count", _I64)]
-
-
-def compiled_layout(lib, prefix: str) -> tuple[list[Field], dict[str, int]]:
-    """(fields of hxe_env, constants {"size", "block", "obs"}) as the library compiled them."""
-    table = ctypes.POINTER(_FieldInfo)()
-    fields_fn = getattr(lib, prefix + "fields")
-    fields_fn.argtypes, fields_fn.restype = [ctypes.POINTER(ctypes.POINTER(_FieldInfo))], ctypes.c_long
-    count = fields_fn(ctypes.byref(table))
-    fields = [Field(table[i].name.decode(), table[i].type.decode(), table[i].offset, table[i].size,
-                    table[i].count) for i in range(count)]
-    values = (_I64 * 3)()
-    getattr(lib, prefix + "constants")(values)
-    return fields, dict(zip(("size", "block", "obs"), values))
 
 
 def library_files() -> tuple[dict[str, str], str]:
@@ -167,19 +88,12 @@ def _library() -> _Library:
     """The env library's functions and block size (built once, cached on disk), its struct
     checked against the ctypes mirror field by field."""
     files, prefix = library_files()
-    compiler = cbuild.find_compiler()
+    compiler = ccompiler.find_compiler()
     if compiler is None:
-        raise SimulationError(cbuild.no_compiler_reason())
+        raise SimulationError(ccompiler.no_compiler_reason())
     lib = cbuild.load_library(cbuild.build("env-core", files, compiler.flags(_FLAGS),
                                            units=("env_core.c",), compiler=compiler))
-    fields, constants = compiled_layout(lib, prefix)
-    problems = layout_mismatches(fields, mirror_layout(_Env, _ENTRIES), constants["size"],
-                                 ctypes.sizeof(_Env))
-    if constants["obs"] != OBS_SIZE:
-        problems.append(f"HXE_OBS {constants['obs']} != observation.OBS_SIZE {OBS_SIZE}")
-    if problems:
-        raise SimulationError("the env library's struct does not match its ctypes mirror: "
-                              + "; ".join(problems[:4]))
+    constants = check_layout(lib, prefix, _Env, _ENTRIES)
     fns = []
     for name, args, res in (("step", [_P, _P], ctypes.c_long), ("reset", [_P], None),
                             ("observe", [_P, _P], None), ("euler", [_P, _P, ctypes.c_long], None)):
@@ -372,3 +286,8 @@ class CompiledRaceCore:
 for _name in ("states",) + _INT_STATE + _FLOAT_STATE:
     setattr(CompiledRaceCore, _name, _state_view(_name))
 del _name
+
+
+# this module's own names, then the struct's that tests reach through it (at home in hexsitl.env.cstruct)
+__all__ = ["CompiledRaceCore", "library_files", "quat_to_euler",
+           "compiled_layout", "layout_mismatches", "mirror", "mirror_layout", "parse_fields"]
