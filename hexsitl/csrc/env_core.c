@@ -16,8 +16,8 @@
  *
  * hexsitl/env/ccore.py prepends `#define HXE_PREFIX hexsitl_env_<hash>_` and builds this file
  * with env_math.h, env_fields.h and pool.c beside it (hexsitl.cbuild). The struct hxe_env is
- * declared from env_fields.h, the one description that ccore.py also turns into its ctypes
- * mirror; HXE(fields) reports the compiled layout so that ccore.py can check the two field by
+ * declared from env_fields.h, the one description that hexsitl/env/cstruct.py also turns into its
+ * ctypes mirror; HXE(fields) reports the compiled layout so that cstruct.py can check the two field by
  * field. Settings and constants of the Python side (crash reasons, RNG draw indices, the
  * divergence limit) travel through the struct; nothing here copies them. Threads come from
  * pool.c (passive waiting), the same pool as the simulator's batch loop. Only HXE(step),
@@ -366,7 +366,7 @@ HXE_EXPORT void HXE(euler)(const double* q, double* out, long n)
     }
 }
 
-/* ---- layout for the ctypes mirror (hexsitl/env/ccore.py) --------------------------------------- */
+/* ---- layout for the ctypes mirror (hexsitl/env/cstruct.py) ------------------------------------ */
 
 /* C type of an expression as the mirror names it; "?" for a type env_fields.h has no kind for */
 #define HXE_CTYPE(v) _Generic((v), int64_t: "i64", uint64_t: "u64", double: "f64", \

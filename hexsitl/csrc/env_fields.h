@@ -1,5 +1,5 @@
 /* The fields of hxe_env, in order: the one description of the struct that hexsitl/csrc/env_core.c
- * declares and hexsitl/env/ccore.py mirrors with ctypes (it parses this file). ccore.py also
+ * declares and hexsitl/env/cstruct.py mirrors with ctypes (it parses this file). cstruct.py also
  * compares the compiled struct (HXE(fields): name, offset, size and C type of each field, from
  * offsetof, sizeof and _Generic) with its mirror field by field when it loads the library.
  *
@@ -7,7 +7,7 @@
  *   HXE_ARRAY(kind, name, count)   a fixed array of count values
  * kinds: I64 int64_t, U64 uint64_t, F64 double, CF64P const double*, F64P double*,
  *        I64P int64_t*, U8P unsigned char*, VOIDP void*
- * One entry per line (ccore.py reads the entries with a regular expression).
+ * One entry per line (cstruct.py reads the entries with a regular expression).
  */
 /* sizes and settings */
 HXE_FIELD(I64, n_envs)
