@@ -193,11 +193,13 @@ def test_fuzz_flood_then_flies():
         # ran depends on the machine's load, and is not what this test is about): the vehicle's
         # clock advanced, and ATTITUDE (nominal 50 Hz) and HEARTBEAT (1 Hz) kept up with it. The
         # bounds leave room for lost datagrams and for a catch-up after a stall, during which the
-        # 5 x wall-rate cap thins the streams per simulated second.
+        # 5 x wall-rate cap thins the streams per simulated second; a stream that fell more than one
+        # period behind skips the missed messages instead of bursting them (telemetry.py), so both
+        # streams get the same 1/4 of their nominal count as a bound.
         assert len(attitude_ms) >= 2 and attitude_ms == sorted(attitude_ms)
         span = (attitude_ms[-1] - attitude_ms[0]) / 1000.0
         assert span > 0 and len(attitude_ms) >= 0.25 * 50 * span
-        assert heartbeats >= int(span) - 1
+        assert heartbeats >= max(1, int(0.25 * span))
         hb = gcs.recv("HEARTBEAT", 3, lambda h: h.get_srcSystem() == 1)
         assert hb is not None and not hb.base_mode & 128  # nothing armed it
 
