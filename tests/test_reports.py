@@ -304,3 +304,7 @@ def test_verdicts_test_the_cold_retrainings_by_value(tmp_path):
     assert [r.vs_baseline_holm for r in rows] == pytest.approx(list(holm(raw)))
     files = write_report(dirs, tmp_path / "report", dpi=40)
     assert "Verdicts (cold retrainings with fresh seeds)" in files.html.read_text()
+    from hexsitl.reports.verdict import headline
+
+    wins = sum(r.vs_baseline_holm < 0.05 for r in rows)
+    assert headline(rows).startswith(f"final best beats the baseline in {wins} of {len(rows)} runs")

@@ -109,9 +109,20 @@ def _verdict_section(page, runs, out: Path, dpi: int, written: list, blob: dict)
     sec.add(Table(("run", "track", "K", "best mean", "baseline mean", "effect vs baseline", "p", "p (Holm)",
                    "gen-0 best mean", "effect vs gen 0", "p vs gen 0", "gen-0 best: effect vs baseline",
                    "p (Holm)"), tuple(table), text_columns=(0, 1, 8)))
-    png = _figure(F.box_figure([v.run for v in rows], V.samples(rows), "cold retrainings with fresh seeds",
-                               "gates in 12 s"), out / "verdicts.png", dpi, written)
+    png = _figure(F.box_figure([v.run for v in rows], V.samples(rows),
+                               _verdict_title(rows), "gates in 12 s"),
+                  out / "verdicts.png", dpi, written)
     sec.add(Image(png, "Gates of the fresh-seed retrainings (every training a dot).", "verdicts"))
+
+
+def _verdict_title(rows) -> str:
+    """The verdict figure's title: what it shows, then its result, wrapped to fit the figure."""
+    import textwrap
+
+    from hexsitl.reports import verdict as V
+
+    width = max(60, 45 * len(rows))  # characters that fit above len(rows) panels
+    return "cold retrainings with fresh seeds\n" + textwrap.fill(V.headline(rows), width)
 
 
 def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None) -> ReportFiles:

@@ -98,4 +98,16 @@ def samples(rows: list[Verdict], baseline: str = "baseline") -> dict:
     return out
 
 
-__all__ = ["Verdict", "samples", "verdicts"]
+def headline(rows: list[Verdict], alpha: float = 0.05) -> str:
+    """The verdicts in one line, for the figure's title: in how many runs the final best body (and
+    generation 0's best, where it was retrained) beats the baseline at Holm-adjusted p < alpha."""
+    final = sum(v.vs_baseline_holm < alpha for v in rows)
+    text = f"final best beats the baseline in {final} of {len(rows)} run{'s' if len(rows) != 1 else ''}"
+    tested = [v for v in rows if v.initial_vs_baseline is not None]
+    if tested:
+        initial = sum(v.initial_vs_baseline_holm < alpha for v in tested)
+        text += f"; generation 0's best in {initial} of {len(tested)}"
+    return f"{text} (one-sided Mann-Whitney, Holm p < {alpha:g})"
+
+
+__all__ = ["Verdict", "headline", "samples", "verdicts"]
