@@ -25,19 +25,10 @@ import time
 
 
 def _rate(step, n: int, seconds: float, repeats: int) -> float:
-    """Best steps/s (body- or env-steps) over `repeats` runs of about `seconds` each."""
-    step()  # warm-up: workers started, caches filled
-    best = 0.0
-    for _ in range(repeats):
-        count, t0 = 0, time.perf_counter()
-        while True:
-            step()
-            count += 1
-            elapsed = time.perf_counter() - t0
-            if elapsed >= seconds:
-                break
-        best = max(best, count * n / elapsed)
-    return best
+    """Best steps/s (body- or env-steps: n per call) over `repeats` runs of about `seconds` each."""
+    from hexsitl.bench_peers import best_rate
+
+    return best_rate(step, seconds, repeats) * n
 
 
 def _workloads(batch: int):
