@@ -101,7 +101,9 @@ def test_mavproxy_flow(tmp_path):
             mp.wait_for("ARMED")
             mp.send("takeoff 2")
             mp.wait_for("NAV_TAKEOFF: ACCEPTED")
-            assert observer.wait_mode(2, armed=True, timeout=20) is not None  # Takeoff (not an older Hold)
+            # at --speed max the climb can end between two heartbeats (Takeoff never seen): judge the
+            # takeoff by the altitude it reaches, then the Hold that follows it
+            assert observer.recv("GLOBAL_POSITION_INT", 20, lambda p: p.relative_alt > 1800) is not None
             assert observer.wait_mode(3, armed=True, timeout=20) is not None  # takeoff done: Hold
             time.sleep(0.3)
             pos = observer.recv("GLOBAL_POSITION_INT", 5)
