@@ -14,7 +14,7 @@ from hexsitl.models.massmodel import (
     CORE_MASS,
     INERTIA_MODELS,
     clamp_inertia,
-    mass_properties,
+    mass_properties_both,
     reference_hover_mass,
 )
 from hexsitl.models.propellers import DEFAULT_PROPELLER, Propeller, get_propeller
@@ -82,8 +82,7 @@ class Airframe:
         g = normalise_genome(self.genome)
         g.setflags(write=False)
         r, d, s = motor_geometry(g)
-        mass, cg, inertia = mass_properties(r, self.propeller.motor_mass)
-        paper_inertia = mass_properties(r, self.propeller.motor_mass, inertia_model="paper")[2]
+        mass, cg, inertia, paper_inertia = mass_properties_both(r, self.propeller.motor_mass)
         alloc = allocation_matrix(r, d, s, cg, self.propeller)
         values = dict(genome=g, motor_positions=r, motor_axes=d, spin=s, mass=mass, cg=cg,
                       inertia=inertia, paper_inertia=paper_inertia, allocation=alloc)

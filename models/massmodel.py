@@ -46,7 +46,17 @@ def mass_properties(positions: np.ndarray, motor_mass: float,
     """
     if inertia_model not in INERTIA_MODELS:
         raise ValueError(f"inertia_model must be one of {INERTIA_MODELS}, got {inertia_model!r}")
-    paper = inertia_model == "paper"
+    mass, cg, full, paper = mass_properties_both(positions, motor_mass, core_mass, core_size, beam_density)
+    return mass, cg, (paper if inertia_model == "paper" else full)
+
+
+def mass_properties_both(positions: np.ndarray, motor_mass: float,
+                         core_mass: float = CORE_MASS, core_size=CORE_SIZE, beam_density: float = BEAM_DENSITY):
+    """`mass_properties` of both inertia models in one pass: (mass, cg, full inertia, paper inertia).
+
+    Each tensor is accumulated with the same operations in the same order as `mass_properties`
+    of its model alone, so the results are bit for bit the same.
+    """
     r = np.asarray(positions, dtype=float)
     lengths = np.linalg.norm(r, axis=1)
     beam_mass = beam_density * lengths
@@ -57,15 +67,18 @@ def mass_properties(positions: np.ndarray, motor_mass: float,
     sx, sy, sz = core_size
     inertia = core_mass / 12.0 * np.diag([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2])
     inertia = inertia + core_mass * _parallel(-cg)
+    paper = inertia.copy()
     for ri, mb, li in zip(r, beam_mass, lengths):
-        inertia += motor_mass * _parallel(ri - cg)
+        point = motor_mass * _parallel(ri - cg)
+        inertia += point
+        paper += point
         if li > 0:
             e = ri / li
             rod = mb * li**2 / 12.0 * (eye - np.outer(e, e))
-            if paper:  # the public code keeps only the rod's own moments, not its products
-                rod = np.diag(np.diag(rod))
-            inertia += rod + mb * _parallel(ri / 2 - cg)
-    return float(mass), cg, inertia
+            centre = mb * _parallel(ri / 2 - cg)
+            inertia += rod + centre
+            paper += np.diag(np.diag(rod)) + centre  # the public code keeps only the rod's own moments
+    return float(mass), cg, inertia, paper
 
 
 def _parallel(d: np.ndarray) -> np.ndarray:
