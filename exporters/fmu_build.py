@@ -44,10 +44,6 @@ class FmuSources:
     files: dict
     prefix: str
 
-    @property
-    def c_files(self) -> tuple[str, ...]:
-        return tuple(name for name in self.files if name.endswith(".c"))
-
 
 def wrapper_sources() -> dict[str, str]:
     """The hand-written fmi2 wrapper (exporters/c/hexsitl_fmi2*): file name -> text."""

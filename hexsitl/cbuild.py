@@ -24,6 +24,7 @@ import platform
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 from hexsitl.ccache import (
@@ -31,8 +32,6 @@ from hexsitl.ccache import (
     SOURCES_SUFFIX,
     WORK_MARK,
     cache_dir,
-    cache_info,
-    clear_cache,
     key_lock,
     leftovers,
     remove,
@@ -59,8 +58,10 @@ STATS = BuildStats()
 
 
 # ---- cache keys -----------------------------------------------------------------------------
+@cache
 def machine_id() -> str:
-    """Processor identity for the cache key: architecture, model name and feature flags."""
+    """Processor identity for the cache key: architecture, model name and feature flags (read
+    once per process)."""
     parts = [platform.machine(), platform.system()]
     try:
         text = Path("/proc/cpuinfo").read_text()
@@ -92,6 +93,21 @@ def _check_name(name: str):
 
 
 # ---- building -------------------------------------------------------------------------------
+def require_compiler(compiler: Compiler | None = None) -> Compiler:
+    """`compiler`, else `find_compiler()`.
+
+    Raises:
+        SimulationError: compiling is disabled (HEXSITL_NO_COMPILER, even with a `compiler`
+            given) or there is no compiler; the message is `no_compiler_reason()`.
+    """
+    if compiler_disabled():
+        raise SimulationError(no_compiler_reason())
+    compiler = compiler or find_compiler()
+    if compiler is None:
+        raise SimulationError(no_compiler_reason())
+    return compiler
+
+
 def build(name: str, files: Mapping[str, str], flags: tuple[str, ...], *,
           units: tuple[str, ...] | None = None, compiler: Compiler | None = None,
           timeout: float = 300.0) -> Path:
@@ -112,11 +128,7 @@ def build(name: str, files: Mapping[str, str], flags: tuple[str, ...], *,
             has the compiler's first error lines; the sources are kept in the cache).
     """
     _check_name(name)
-    if compiler_disabled():
-        raise SimulationError(no_compiler_reason())
-    compiler = compiler or find_compiler()
-    if compiler is None:
-        raise SimulationError(no_compiler_reason())
+    compiler = require_compiler(compiler)
     c_files = sorted(f for f in files if f.endswith(".c")) if units is None else list(units)
     if not c_files or any(Path(f).name != f for f in files) or not set(c_files) <= set(files):
         raise SimulationError(f"build {name}: needs plain file names and at least one unit "
@@ -137,25 +149,26 @@ def build(name: str, files: Mapping[str, str], flags: tuple[str, ...], *,
         for old in leftovers(folder, stem):  # a killed compile of this key
             remove(old)
             STATS.cleaned += 1
-        _compile(compiler, flags, files, c_files, folder, stem, timeout)
+        _compile(compiler, flags, files, c_files, folder, stem, target, timeout)
     STATS.compiled += 1
     return target
 
 
-def _compile(compiler: Compiler, flags, files, c_files, folder: Path, stem: str, timeout: float):
+def _compile(compiler: Compiler, flags, files, c_files, folder: Path, stem: str, target: Path,
+             timeout: float):
     work = Path(tempfile.mkdtemp(prefix=f".{stem}{WORK_MARK}", dir=folder))
     kept = folder / f"{stem}{SOURCES_SUFFIX}"
     try:
         for fname, text in files.items():
             (work / fname).write_text(text)
-        out = work / f"{stem}{LIBRARY_SUFFIX}"
+        out = work / target.name
         res = run_command([compiler.path, *flags, f"-I{work}", "-o", str(out),
                            *(str(work / f) for f in c_files), "-lm"], timeout)
         if res.returncode != 0:
             _keep_sources(work, kept, files)
             first = "\n".join((res.stderr or res.stdout).strip().splitlines()[:8])
             raise SimulationError(f"compiling {kept / c_files[0]} failed with {compiler.path}:\n{first}")
-        os.replace(out, folder / f"{stem}{LIBRARY_SUFFIX}")
+        os.replace(out, target)
         _keep_sources(work, kept, files)
     finally:
         remove(work)
@@ -171,11 +184,7 @@ def _keep_sources(work: Path, kept: Path, files):
 def build_library(source: str, name: str, *, extra_flags: tuple[str, ...] = (),
                   compiler: Compiler | None = None) -> Path:
     """`build` of one C translation unit with the native flags plus `extra_flags`."""
-    if compiler_disabled():
-        raise SimulationError(no_compiler_reason())
-    compiler = compiler or find_compiler()
-    if compiler is None:
-        raise SimulationError(no_compiler_reason())
+    compiler = require_compiler(compiler)
     return build(name, {f"{name}.c": source}, compiler.flags(tuple(extra_flags)), compiler=compiler)
 
 
@@ -202,7 +211,7 @@ def forget_loaded():
     _LOADED.clear()
 
 
-# this module's own names, then those of hexsitl.ccompiler and hexsitl.ccache that tests and
-# scripts import from here
+# this module's own names, then hexsitl.ccompiler's find_compiler, which tests and scripts
+# import from here
 __all__ = ["STATS", "BuildStats", "build", "build_key", "build_library", "forget_loaded", "load_library",
-           "machine_id", "find_compiler", "LIBRARY_SUFFIX", "cache_info", "clear_cache", "key_lock"]
+           "machine_id", "require_compiler", "find_compiler"]

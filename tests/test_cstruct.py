@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from hexsitl.env import core as numpy_core
+from hexsitl.env import cstruct
 from hexsitl.env.config import CrashReason, EnvConfig
 from hexsitl.errors import SimulationError
 from hexsitl.models.airframe import Airframe
@@ -32,17 +33,17 @@ def compiled():
     compiler = cbuild.find_compiler()
     lib = cbuild.load_library(cbuild.build("env-core", files, compiler.flags(ccore._FLAGS),
                                            units=("env_core.c",)))
-    return ccore.compiled_layout(lib, prefix)
+    return cstruct.compiled_layout(lib, prefix)
 
 
 def test_ctypes_mirror_matches_the_compiled_struct_field_by_field(compiled):
     fields, constants = compiled
-    mirrored = ccore.mirror_layout(ccore._Env, ccore._ENTRIES)
+    mirrored = cstruct.mirror_layout(ccore._Env, ccore._ENTRIES)
     assert [f.name for f in fields] == [f.name for f in mirrored] == [n for _, n, _ in ccore._ENTRIES]
     for c_field, py_field in zip(fields, mirrored):
         assert c_field == py_field  # name, C type, offset, size, count
     assert constants["size"] == ctypes.sizeof(ccore._Env)
-    assert ccore.layout_mismatches(fields, mirrored, constants["size"], ctypes.sizeof(ccore._Env)) == []
+    assert cstruct.layout_mismatches(fields, mirrored, constants["size"], ctypes.sizeof(ccore._Env)) == []
 
 
 def test_a_reordered_mirror_is_detected(compiled):
@@ -50,8 +51,8 @@ def test_a_reordered_mirror_is_detected(compiled):
     entries = list(ccore._ENTRIES)
     a, b = [i for i, (_, name, _) in enumerate(entries) if name in ("seed", "dt")]
     entries[a], entries[b] = entries[b], entries[a]
-    swapped = ccore.mirror(entries)
-    problems = ccore.layout_mismatches(fields, ccore.mirror_layout(swapped, entries), constants["size"],
+    swapped = cstruct.mirror(entries)
+    problems = cstruct.layout_mismatches(fields, cstruct.mirror_layout(swapped, entries), constants["size"],
                                        ctypes.sizeof(swapped))
     assert any("seed" in p for p in problems) and any("dt" in p for p in problems)
 
@@ -59,13 +60,13 @@ def test_a_reordered_mirror_is_detected(compiled):
 def test_a_changed_type_or_missing_field_is_detected(compiled):
     fields, constants = compiled
     retyped = [("I64", n, c) if n == "crash_reward" else (k, n, c) for k, n, c in ccore._ENTRIES]
-    mirror = ccore.mirror(retyped)  # same size and offsets, another C type
-    problems = ccore.layout_mismatches(fields, ccore.mirror_layout(mirror, retyped), constants["size"],
+    mirror = cstruct.mirror(retyped)  # same size and offsets, another C type
+    problems = cstruct.layout_mismatches(fields, cstruct.mirror_layout(mirror, retyped), constants["size"],
                                        ctypes.sizeof(mirror))
     assert len(problems) == 1 and "crash_reward" in problems[0]
     shorter = ccore._ENTRIES[:-1]
-    mirror = ccore.mirror(shorter)
-    problems = ccore.layout_mismatches(fields, ccore.mirror_layout(mirror, shorter), constants["size"],
+    mirror = cstruct.mirror(shorter)
+    problems = cstruct.layout_mismatches(fields, cstruct.mirror_layout(mirror, shorter), constants["size"],
                                        ctypes.sizeof(mirror))
     assert any("fields" in p for p in problems) and any("sizeof" in p for p in problems)
 
@@ -74,7 +75,7 @@ def test_loading_refuses_a_library_whose_struct_differs(monkeypatch):
     entries = list(ccore._ENTRIES)
     entries[0], entries[1] = entries[1], entries[0]
     monkeypatch.setattr(ccore, "_ENTRIES", entries)
-    monkeypatch.setattr(ccore, "_Env", ccore.mirror(entries))
+    monkeypatch.setattr(ccore, "_Env", cstruct.mirror(entries))
     ccore._library.cache_clear()
     try:
         with pytest.raises(SimulationError, match="does not match its ctypes mirror.*n_envs"):
@@ -84,15 +85,15 @@ def test_loading_refuses_a_library_whose_struct_differs(monkeypatch):
 
 
 def test_the_description_is_read_strictly():
-    assert ccore.parse_fields("HXE_FIELD(I64, a)\nHXE_ARRAY(F64, b, 3)\n/* HXE_FIELD(x) */\n") == [
+    assert cstruct.parse_fields("HXE_FIELD(I64, a)\nHXE_ARRAY(F64, b, 3)\n/* HXE_FIELD(x) */\n") == [
         ("I64", "a", 1), ("F64", "b", 3)]
     for bad in ("HXE_FIELD(I32, a)", "HXE_ARRAY(F64, b)", "HXE_FIELD(F64, a, 3)", "HXE_FIELD(F64 a)"):
         with pytest.raises(SimulationError, match="env_fields.h line 1"):
-            ccore.parse_fields(bad)
+            cstruct.parse_fields(bad)
 
 
 def test_the_c_code_declares_the_struct_only_through_the_description():
-    text = ccore._csrc("env_core.c")
+    text = cstruct.read_csrc("env_core.c")
     body = text[text.index("typedef struct {\n#define HXE_FIELD"):text.index("} hxe_env;")]
     assert re.sub(r"#.*\n", "", body).strip() == "typedef struct {"  # no field written by hand
     code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)

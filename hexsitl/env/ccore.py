@@ -30,17 +30,7 @@ from hexsitl import cbuild, ccompiler
 from hexsitl.env import core, starts
 from hexsitl.env.config import CrashReason, EnvConfig
 from hexsitl.env.core import StepOut, batch_bodies, body_hover_starts
-from hexsitl.env.cstruct import (
-    ENTRIES,
-    Env,
-    check_layout,
-    compiled_layout,
-    layout_mismatches,
-    mirror,
-    mirror_layout,
-    parse_fields,
-    read_csrc,
-)
+from hexsitl.env.cstruct import ENTRIES, Env, check_layout, read_csrc
 from hexsitl.errors import ConfigError, SimulationError
 from hexsitl.models.dynamics import Physics
 from hexsitl.observation import OBS_SIZE, gate_observation
@@ -60,7 +50,6 @@ _FLAGS = ("-ffp-contract=off", "-fno-tree-slp-vectorize")
 
 #: the files of the env library (hexsitl/csrc), compiled as one unit: env_core.c
 _SOURCES = ("env_core.c", "env_math.h", "env_fields.h", "pool.c")
-_csrc = read_csrc
 #: the struct's entries and ctypes mirror the library is checked against and described with
 #: (read here at each call, so a test can swap them)
 _ENTRIES, _Env = ENTRIES, Env
@@ -76,7 +65,7 @@ class _Library(NamedTuple):
 
 def library_files() -> tuple[dict[str, str], str]:
     """(file name -> text of the env library, its symbol prefix)."""
-    texts = {name: _csrc(name) for name in _SOURCES}
+    texts = {name: read_csrc(name) for name in _SOURCES}
     digest = hashlib.sha256("\0".join(texts[n] for n in _SOURCES).encode()).hexdigest()[:12]
     prefix = f"hexsitl_env_{digest}_"
     texts["env_core.c"] = f"#define HXE_PREFIX {prefix}\n" + texts["env_core.c"]
@@ -88,9 +77,7 @@ def _library() -> _Library:
     """The env library's functions and block size (built once, cached on disk), its struct
     checked against the ctypes mirror field by field."""
     files, prefix = library_files()
-    compiler = ccompiler.find_compiler()
-    if compiler is None:
-        raise SimulationError(ccompiler.no_compiler_reason())
+    compiler = cbuild.require_compiler()
     lib = cbuild.load_library(cbuild.build("env-core", files, compiler.flags(_FLAGS),
                                            units=("env_core.c",), compiler=compiler))
     constants = check_layout(lib, prefix, _Env, _ENTRIES)
@@ -288,6 +275,4 @@ for _name in ("states",) + _INT_STATE + _FLOAT_STATE:
 del _name
 
 
-# this module's own names, then the struct's that tests reach through it (at home in hexsitl.env.cstruct)
-__all__ = ["CompiledRaceCore", "library_files", "quat_to_euler",
-           "compiled_layout", "layout_mismatches", "mirror", "mirror_layout", "parse_fields"]
+__all__ = ["CompiledRaceCore", "library_files", "quat_to_euler"]
