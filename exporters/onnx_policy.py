@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hexsitl.errors import FileFormatError, require
-from hexsitl.policy_contract import INPUT_NAME, KEY_AIRFRAME, KEY_TRACK, OUTPUT_NAME, PolicyMetadata, check_signature
+from hexsitl.errors import FileFormatError
+from hexsitl.policy_contract import INPUT_NAME, KEY_AIRFRAME, KEY_TRACK, OUTPUT_NAME, open_session, read_session
 
 
 class OnnxPolicy:
@@ -20,22 +20,10 @@ class OnnxPolicy:
     """
 
     def __init__(self, path):
-        ort = require("onnxruntime", "export")
         self.path = Path(path)
-        if not self.path.is_file():
-            raise FileFormatError(self.path, None, "no such ONNX file")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
-        opts.inter_op_num_threads = 1
-        try:
-            self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own exception types
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-            raise FileFormatError(self.path, None, f"not a loadable ONNX model ({first})") from None
-        self.n_act = check_signature(self.path, [(i.name, i.shape) for i in self.session.get_inputs()],
-                                     [(o.name, o.shape) for o in self.session.get_outputs()])
-        self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
-        self.contract = PolicyMetadata.from_props(self.metadata, self.n_act, self.path)
+        self.session = open_session(self.path, "export")
+        self.metadata, self.contract = read_session(self.path, self.session)
+        self.n_act = self.contract.n_rotors
 
     @property
     def control_rate_hz(self) -> float:

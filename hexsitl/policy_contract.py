@@ -259,3 +259,36 @@ def _track(path, text: str | None) -> Track | None:
     if text in list_tracks():
         return load_track(text)
     return Track.from_dict(_json(path, KEY_TRACK, text), f"{path}: metadata {KEY_TRACK}")
+
+
+def open_session(path, extra: str):
+    """An onnxruntime session of the policy file at `path` (one thread, CPU, warnings off).
+
+    extra: the pip extra that brings onnxruntime, named when it is missing ("sitl", "export").
+    Raises FileFormatError (one line) for a missing or unloadable file.
+    """
+    from pathlib import Path
+
+    from hexsitl.errors import require
+
+    ort = require("onnxruntime", extra)
+    path = Path(path)
+    if not path.is_file():
+        raise FileFormatError(path, None, "no such ONNX file")
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    try:
+        return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types for unreadable models
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise FileFormatError(path, None, f"not a loadable ONNX model: {first}") from None
+
+
+def read_session(path, session) -> tuple[dict, PolicyMetadata]:
+    """(metadata props, checked PolicyMetadata) of an open session: signature, then metadata."""
+    n_out = check_signature(path, [(i.name, i.shape) for i in session.get_inputs()],
+                            [(o.name, o.shape) for o in session.get_outputs()])
+    props = dict(session.get_modelmeta().custom_metadata_map)
+    return props, PolicyMetadata.from_props(props, n_out, path)

@@ -12,17 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hexsitl import policy_contract as contract
-from hexsitl.errors import FileFormatError, require
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.observation import OBS_SIZE, observe
-from hexsitl.policy_contract import PolicyMetadata, check_signature
-
-#: the contract's names, kept here for the SITL modules that import them from this module
-INPUT_NAME, OUTPUT_NAME = contract.INPUT_NAME, contract.OUTPUT_NAME
-KEY_AIRFRAME, KEY_PHYSICS, KEY_RATE = contract.KEY_AIRFRAME, contract.KEY_PHYSICS, contract.KEY_RATE
-KEY_TRACK, KEY_VERSION = contract.KEY_TRACK, contract.KEY_VERSION
+from hexsitl.policy_contract import INPUT_NAME, OUTPUT_NAME, open_session, read_session
 
 
 @dataclass(frozen=True)
@@ -44,30 +37,13 @@ class PolicyInfo:
     n_outputs: int
 
 
-def _session(path: Path):
-    ort = require("onnxruntime", "sitl")
-    if not path.is_file():
-        raise FileFormatError(path, None, "no such ONNX file")
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 1
-    opts.inter_op_num_threads = 1
-    opts.log_severity_level = 3
-    try:
-        return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
-    except Exception as exc:  # onnxruntime raises its own exception types for unreadable models
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-        raise FileFormatError(path, None, f"not a loadable ONNX model: {first}") from None
-
-
 def read_policy_info(path, session=None) -> PolicyInfo:
     """Read and check the metadata and input/output signature of the ONNX policy at `path`."""
     path = Path(path)
-    sess = session if session is not None else _session(path)
-    n_out = check_signature(path, [(i.name, i.shape) for i in sess.get_inputs()],
-                            [(o.name, o.shape) for o in sess.get_outputs()])
-    meta = PolicyMetadata.from_props(dict(sess.get_modelmeta().custom_metadata_map), n_out, path)
+    sess = session if session is not None else open_session(path, "sitl")
+    _, meta = read_session(path, sess)
     return PolicyInfo(path=path, airframe=meta.airframe, config=meta.physics, control_rate_hz=meta.control_rate_hz,
-                      track=meta.track, version=meta.version, n_outputs=n_out)
+                      track=meta.track, version=meta.version, n_outputs=meta.n_rotors)
 
 
 class OnnxPilot:
@@ -75,7 +51,7 @@ class OnnxPilot:
 
     def __init__(self, path):
         self.path = Path(path)
-        self.session = _session(self.path)
+        self.session = open_session(self.path, "sitl")
         self.info = read_policy_info(self.path, self.session)
         self.n = self.info.n_outputs
         self._obs = np.zeros((1, OBS_SIZE), dtype=np.float32)
