@@ -485,10 +485,10 @@ def test_init_around_a_file_resumes_from_the_runs_own_copy(tmp_path):
 def test_a_paper_run_from_before_the_inertia_change_is_not_resumed(tmp_path):
     """A run store without the inertia-model record (hexsitl < 0.2.0) would mix two paper inertias."""
     from hexsitl.errors import RunStoreError
-    from hexsitl.evolution.runner import INERTIA_MODELS, resume, start_run
+    from hexsitl.evolution.runner import STORE_INERTIA_MODELS, resume, start_run
 
     store = start_run(tmp_path / "run", CONFIG)
-    assert store.meta("inertia_model") == INERTIA_MODELS
+    assert store.meta("inertia_model") == STORE_INERTIA_MODELS
     store.set_meta("status", "interrupted")
     with store._transaction() as c:  # as a 0.1.0 store: no record
         c.execute("DELETE FROM meta WHERE key='inertia_model'")

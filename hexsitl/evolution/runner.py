@@ -79,14 +79,14 @@ def _preflight(config: EvolutionConfig) -> None:
             raise ConfigError(f"train_options: {exc}") from None
 
 
-#: which inertia model each physics flies; recorded in a run's store, checked on resume. Runs made
+#: which inertia model each physics flies, as recorded in a run's store, checked on resume. Runs made
 #: before hexsitl 0.2.0 have no record: their `paper` inertia kept the rods' products of inertia.
-INERTIA_MODELS = {"paper": "public-code, rods' own products dropped", "realistic": "full tensor"}
+STORE_INERTIA_MODELS = {"paper": "public-code, rods' own products dropped", "realistic": "full tensor"}
 
 
 def _check_inertia_model(store: RunStore) -> None:
     """RunStoreError when resuming would mix two inertia models in one paper-physics run."""
-    if store.config.physics != "paper" or store.meta("inertia_model") == INERTIA_MODELS:
+    if store.config.physics != "paper" or store.meta("inertia_model") == STORE_INERTIA_MODELS:
         return
     raise RunStoreError(f"{store.run_dir} was started by a hexsitl older than 0.2.0, whose paper physics "
                         "kept each arm rod's products of inertia; resuming would mix two inertia models in "
@@ -111,7 +111,7 @@ def start_run(run_dir, config: EvolutionConfig) -> RunStore:
         Airframe.load(config.init_airframe).save(run_dir / INIT_AIRFRAME)
     config.save(run_dir / "config.toml")
     store = RunStore.create(run_dir, config)
-    store.set_meta("inertia_model", INERTIA_MODELS)
+    store.set_meta("inertia_model", STORE_INERTIA_MODELS)
     store.set_meta("baseline", {"name": baseline.name, "propeller": baseline.propeller.name,
                                 "genome": baseline.genome.tolist()})
     return store

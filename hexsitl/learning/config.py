@@ -69,7 +69,7 @@ def auto_threads(busy: float | None = None, cores: int | None = None, online: in
     busy = busy_cores() if busy is None else float(busy)
     online = (os.cpu_count() or cores) if online is None else int(online)
     free = min(cores, online - busy)
-    return max(1, min(AUTO_MAX_THREADS, cores, math.floor(free + (1.0 - FREE_CORE_IDLE) + 1e-9)))
+    return max(1, min(AUTO_MAX_THREADS, math.floor(free + (1.0 - FREE_CORE_IDLE) + 1e-9)))  # free <= cores
 
 
 def resolve_threads(threads) -> int:

@@ -228,7 +228,7 @@ def reward_figure(curves, title: str):
     ax.set_ylabel("episode return")
     ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
     lines = [title] + ([f"mean smoothed return: {', '.join(ends)}"] if ends else [])
-    lines += _smoothing(windows, getattr(curves, "window", None)).split("\n")
+    lines += _smoothing(windows, curves.window).split("\n")
     ax.set_title("\n".join(_wrap(line, 100) for line in lines), fontsize=10)
     ax.grid(True, linewidth=0.3, alpha=0.5)
     ax.legend(fontsize=8, loc="best")

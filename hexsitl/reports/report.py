@@ -117,12 +117,10 @@ def _verdict_section(page, runs, out: Path, dpi: int, written: list, blob: dict)
 
 def _verdict_title(rows) -> str:
     """The verdict figure's title: what it shows, then its result, wrapped to fit the figure."""
-    import textwrap
-
     from hexsitl.reports import verdict as V
 
     width = max(60, 45 * len(rows))  # characters that fit above len(rows) panels
-    return "cold retrainings with fresh seeds\n" + textwrap.fill(V.headline(rows), width)
+    return "cold retrainings with fresh seeds\n" + F._wrap(V.headline(rows), width)
 
 
 def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None) -> ReportFiles:
