@@ -91,10 +91,6 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
     params = ParamStore(params_path_for(log), overrides=overrides)
     physics = pilot.info.config
     controller = PositionController(airframe, physics)
-    if mission is not None:
-        import dataclasses
-
-        mission = dataclasses.replace(mission, repeat=params["HX_MIS_LOOP"] == 1)
     vehicle = Vehicle(Simulator(airframe, physics), controller, params, pilot=pilot, mission=mission)
     if vehicle.pilot_mode is not PilotMode.MODEL:
         vehicle.preflight_check()  # now, so that arming answers at once (the verdict is cached)

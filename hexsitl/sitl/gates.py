@@ -72,5 +72,5 @@ class GateTracker:
         self.passed += 1
         nxt = g + 1
         self.target = nxt % self.track.n_gates if (self.track.loop and not self.once) else nxt
-        self._prev = None if self.done else self.signed_distance(position)
+        self.resync(position)
         return g

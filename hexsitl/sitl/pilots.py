@@ -85,10 +85,12 @@ class Envelope:
                    min_height=float(h.min()) - HEIGHT_MARGIN, max_height=float(h.max()) + HEIGHT_MARGIN,
                    min_size=float(track.gate_sizes.min()), loops=bool(track.loop))
 
-    def outside(self, track, k: int) -> str | None:
-        """Why the leg towards gate k of `track` is outside the envelope, or None."""
+    def outside(self, track, k: int, spacing: np.ndarray, turns: np.ndarray) -> str | None:
+        """Why the leg towards gate k of `track` is outside the envelope, or None.
+
+        spacing, turns: `_spacings(track)` and `_turns(track)`, computed once per track.
+        """
         n = track.n_gates
-        spacing, turns = _spacings(track), _turns(track)
         if spacing[k] > self.max_spacing:
             return f"gate {k} {spacing[k]:.1f} m from last > {self.max_spacing:.1f}"
         nxt = (k + 1) % n
@@ -142,5 +144,6 @@ def plan_legs(mode: PilotMode, track, own_track, is_own: bool, policy_fit: bool)
     if own_track is None:
         return LegPlan((Pilot.MODEL,) * n, ("the policy's track is unknown",) * n)
     env = Envelope.of(own_track)
-    reasons = tuple(env.outside(track, k) or "" for k in range(n))
+    spacing, turns = _spacings(track), _turns(track)
+    reasons = tuple(env.outside(track, k, spacing, turns) or "" for k in range(n))
     return LegPlan(tuple(Pilot.MODEL if r else Pilot.POLICY for r in reasons), reasons)

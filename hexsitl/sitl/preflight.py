@@ -14,9 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexsitl.env.config import EnvConfig, StartConfig
 from hexsitl.sitl.gates import GateTracker
+from hexsitl.sitl.ground import inside
 
-ENTRY_OFFSET = 1.0  # m before gate 0, as StartConfig.gate_offset
+ENTRY_OFFSET = StartConfig().gate_offset  # m before gate 0, where training episodes start
 
 
 @dataclass(frozen=True)
@@ -38,7 +40,6 @@ def start_state(controller, track) -> np.ndarray:
 
 def check_policy(pilot, airframe, config, controller, track, seconds: float) -> PreflightResult:
     """Fly `pilot` (an OnnxPilot) on `track` for `seconds` from a hover; see the module doc."""
-    from hexsitl.env.config import EnvConfig
     from hexsitl.simulator import Simulator
 
     if track is None:
@@ -47,7 +48,7 @@ def check_policy(pilot, airframe, config, controller, track, seconds: float) -> 
     lo, hi = EnvConfig().bounds(track)
     state = start_state(controller, track)
     tracker = GateTracker(track)
-    tracker.update(state[0:3])
+    tracker.resync(state[0:3])
     dt = float(config.dt)
     steps = int(round(seconds / dt))
     for i in range(steps):
@@ -56,10 +57,10 @@ def check_policy(pilot, airframe, config, controller, track, seconds: float) -> 
             return PreflightResult(False, f"NaN command at {i * dt:.2f} s", i * dt, tracker.passed)
         state = np.asarray(sim.step(state[None], u[None])[0], dtype=float)
         t = (i + 1) * dt
-        if not np.all(np.isfinite(state)) or bool(np.any(getattr(sim, "invalid", False))):
+        if not np.all(np.isfinite(state)) or bool(np.any(sim.invalid)):
             return PreflightResult(False, f"diverged at {t:.2f} s", t, tracker.passed)
         p = state[0:3]
-        if np.any(p < lo) or np.any(p > hi):
+        if not inside(p, lo, hi):
             where = "hit the ground" if p[2] > hi[2] else "left box"
             return PreflightResult(False, f"{where} at {t:.2f} s", t, tracker.passed)
         tracker.update(p)

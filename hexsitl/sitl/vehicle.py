@@ -14,10 +14,12 @@ It knows nothing of MAVLink: it reports `events` (StatusText, GateReached) to th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
+from hexsitl.env.config import StartConfig
 from hexsitl.models.dynamics import Physics
 from hexsitl.observation import kinematics
 from hexsitl.sitl.battery import Battery
@@ -34,15 +36,15 @@ ARRIVED = 0.15  # m: a ramp goal counts as reached within this
 MAX_SPEED = 100.0  # m/s: faster means the simulation diverged
 #: m before the target gate, against its normal, where the policy takes over: where hexsitl's
 #: training episodes start (StartConfig.gate_offset), so the hand-over is a state it trained from
-ENTRY_OFFSET = 1.0
+ENTRY_OFFSET = StartConfig().gate_offset
 #: m and m/s: the approach hands over only once the body hovers this still at the entry point
 #: (the fitness flight starts from rest; a policy is not asked to catch a drifting body)
 ENTRY_SETTLED = 0.05
 #: s within ARRIVED of the entry point after which the policy takes over even if not that still
 ENTRY_PATIENCE = 3.0
-#: phases of Mission mode in which the gate tracker follows the body
-MISSION_PHASES = frozenset({Phase.APPROACH, Phase.POLICY, Phase.MODEL_LEG})
 _FLYING = {Phase.POLICY: Pilot.POLICY, Phase.APPROACH: Pilot.MODEL, Phase.MODEL_LEG: Pilot.MODEL}
+#: phases of Mission mode in which the gate tracker follows the body
+MISSION_PHASES = frozenset(_FLYING)
 #: HX_MIS_END values
 END_ACTIONS = ("hold", "land", "rtl")
 
@@ -61,7 +63,7 @@ class Vehicle:
         controller: a `PositionController` for the same airframe and physics config.
         params: the ParamStore (speeds, takeoff altitude, world size, ...).
         pilot: an OnnxPilot (None: Mission is refused).
-        mission: the initial Mission (e.g. from --track), or None.
+        mission: the initial Mission (e.g. from --track), or None; it repeats as HX_MIS_LOOP says.
     """
 
     def __init__(self, simulator, controller, params, pilot=None, mission=None, battery: Battery | None = None):
@@ -73,7 +75,7 @@ class Vehicle:
         self.idle = 0.25 * np.asarray(controller.hover_result.u, dtype=float)
         self.preflight = None  # PreflightResult of the policy (None: not run yet)
         self._preflight_time = None
-        self.mission = self._own_geometry(mission)
+        self.mission = self._own_geometry(self._looped(mission))
         self.battery = battery if battery is not None else Battery()
         self.events: list = []
         self.terminated: str | None = None
@@ -304,11 +306,14 @@ class Vehicle:
         if name == "HX_PILOT":
             self.plan = None
         elif name == "HX_MIS_LOOP" and self.mission is not None:
-            import dataclasses
+            self.mission = self._looped(self.mission)
+            self.tracker.once = not self.mission.repeat
 
-            repeat = self.params["HX_MIS_LOOP"] == 1
-            self.mission = dataclasses.replace(self.mission, repeat=repeat)
-            self.tracker.once = not repeat
+    def _looped(self, mission):
+        """`mission` repeating or flown once as HX_MIS_LOOP says (None stays None)."""
+        if mission is None:
+            return None
+        return dataclasses.replace(mission, repeat=self.params["HX_MIS_LOOP"] == 1)
 
     def set_state(self, state) -> None:
         """Teleport the body to `state` (nx,) (tools and tests; the next step checks it)."""
@@ -377,17 +382,14 @@ class Vehicle:
         own = self._pilot_track()
         if mission is None or own is None or not _same_gates(own, mission.track):
             return mission
-        import dataclasses
-
         return dataclasses.replace(mission, track=own)
 
     def entry_point(self) -> np.ndarray:
         """(3,) NED point where the policy takes over: ENTRY_OFFSET before the target gate,
         kept inside the mission area."""
         track, k = self.mission.track, self.tracker.target
-        own = self._pilot_track()
-        if k == 0 and own is not None and track.gates == own.gates:  # snapped by _own_geometry
-            point = np.asarray(own.start_position, dtype=float)  # the fitness flight's start
+        if k == 0 and self.is_own_track():
+            point = np.asarray(self._pilot_track().start_position, dtype=float)  # the fitness flight's start
         else:
             point = track.gate_positions[k] - ENTRY_OFFSET * track.gate_normals[k]
         lo, hi = np.asarray(track.bounds_min) + 0.5, np.asarray(track.bounds_max) - 0.5
@@ -406,7 +408,6 @@ class Vehicle:
 
     def _enter_mission_flight(self) -> None:
         """Start the leg towards the target gate with its pilot."""
-        self._ensure_plan()
         self.tracker.resync(self.kin[0])  # the tracker did not see the body outside Mission
         self._start_leg(from_policy=False)
 
