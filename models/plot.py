@@ -23,6 +23,7 @@ import numpy as np
 
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.massmodel import CORE_SIZE
+from hexsitl.plane import segments_distance
 
 SPIN_COLOURS = {1.0: "tab:red", -1.0: "tab:blue"}  # +1 clockwise, -1 counter-clockwise
 _ARM_COLOUR = "0.25"
@@ -176,13 +177,6 @@ def _draw_view(ax, airframe: Airframe, view, title: str) -> None:
         ax.set_axis_off()
 
 
-def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points (P, 2) to the segment a-b (2,)."""
-    ab = b - a
-    t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
-    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
-
-
 def _rotor_label_positions(proj, airframe: Airframe, radius: float, arrows) -> list[np.ndarray]:
     """Screen position (2,) of each rotor's label: 1.45 R from its motor, in the one of 24 directions
     farthest from the other discs, the arms, the thrust arrows and the labels placed before it,
@@ -191,6 +185,7 @@ def _rotor_label_positions(proj, airframe: Airframe, radius: float, arrows) -> l
     arms = [(np.zeros(2), c) for c in centres]
     angles = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    segments = np.array([(a, b) for a, b in arms + list(arrows)], dtype=float)  # (S, 2, 2)
     placed: list[np.ndarray] = []
     for i, c in enumerate(centres):
         candidates = c + 1.45 * radius * directions
@@ -200,8 +195,7 @@ def _rotor_label_positions(proj, airframe: Airframe, radius: float, arrows) -> l
             for j, other in enumerate(centres):
                 if j != i:  # outside the other disc (its radius) is clear
                     clear = np.minimum(clear, np.linalg.norm(points - other, axis=1) - radius)
-            for a, b in arms + list(arrows):
-                clear = np.minimum(clear, _segment_distance(points, a, b))
+            clear = np.minimum(clear, segments_distance(points, segments))
         for q in placed:  # a label is about 2 R wide
             clear = np.minimum(clear, np.linalg.norm(candidates - q, axis=1) - 1.2 * radius)
         outward = c / np.linalg.norm(c) if np.linalg.norm(c) > 1e-9 else np.array([0.0, 1.0])

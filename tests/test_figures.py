@@ -21,12 +21,13 @@ from matplotlib.lines import Line2D
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.genome import standard_genome
 from hexsitl.models.plot import describe, draw_airframe
+from hexsitl.plane import segments_distance
 from hexsitl.reports import curves as C
 from hexsitl.reports import figures as F
 from hexsitl.reports.data import GenerationSeries
 from hexsitl.reports.stats import t_band
 from hexsitl.tracks import list_tracks, load_track
-from hexsitl.tracks.plot import _gate_labels, _gate_order, _segments_distance, plot_track
+from hexsitl.tracks.plot import _gate_labels, _gate_order, plot_track
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -246,7 +247,7 @@ def test_gate_numbers_sit_next_to_their_gate_and_off_the_path(name):
         # nearer its own gate than any other gate's centre
         others = [np.hypot(e - p[1], n - p[0]) for j, p in enumerate(track.gate_positions) if j not in indices]
         assert not others or np.hypot(e - centre[0], n - centre[1]) < min(others) + 1e-9
-    assert _segments_distance(positions, path).min() >= 0.15  # not on the dotted path
+    assert segments_distance(positions, path).min() >= 0.15  # not on the dotted path
     if name == "shuttlerun":  # the same gate flown both ways: one label
         assert sorted(map(tuple, labels.values())) == [(0, 3), (1, 2)]
 

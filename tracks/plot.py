@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl.plane import segments_distance
 from hexsitl.tracks.track import Track
 
 _GATE_COLOUR = "tab:orange"
@@ -35,19 +36,6 @@ def _new_axes(track: Track, height_panel: bool = False):
         return fig.add_subplot(), None
     top, bottom = fig.subplots(2, 1, height_ratios=[height, strip])
     return top, bottom
-
-
-def _segments_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distance of each point (P, 2) to the nearest of the segments (S, 2, 2); inf without segments."""
-    if not len(segments):
-        return np.full(len(points), np.inf)
-    a, b = segments[:, 0], segments[:, 1]  # (S, 2)
-    ab = b - a
-    length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
-    rel = points[:, None, :] - a[None]  # (P, S, 2)
-    t = np.clip((rel * ab[None]).sum(axis=2) / length2[None], 0.0, 1.0)
-    nearest = a[None] + t[..., None] * ab[None]
-    return np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1)
 
 
 def _gate_bars(track: Track) -> np.ndarray:
@@ -98,7 +86,7 @@ def _gate_labels(track: Track, radius: float | None = None, avoid=None) -> dict[
     for (east, north), indices in centres.items():
         r = radius if radius is not None else max(0.3, 0.3 * float(track.gate_sizes[indices[0]]))
         candidates = np.array([east, north]) + r * directions
-        clearance = _segments_distance(candidates, obstacles)
+        clearance = segments_distance(candidates, obstacles)
         if placed:
             others = np.linalg.norm(candidates[:, None, :] - np.array(placed)[None], axis=2).min(axis=1)
             clearance = np.minimum(clearance, 0.5 * others)  # a label is wider than a line
