@@ -158,6 +158,22 @@ def test_undertrained_policy_auto_mode_flies_the_circle_model_based():
     assert "pilot auto: all legs model-based" in texts and "leg 0: model-based, no fit policy" in texts
 
 
+
+def test_unchecked_policy_is_checked_when_hx_pilot_switches_to_auto():
+    """Armed model-based (no preflight), then HX_PILOT = auto in flight: the check runs, the
+    undertrained policy fails it and flies no leg."""
+    v = vehicle(UNDERTRAINED, mission=Mission.from_track(load_track("circle"), HOME), HX_PILOT=2)
+    assert v.arm() is CommandResult.ACCEPTED and v.preflight is None
+    assert v.start_mission() is CommandResult.ACCEPTED
+    _, _, started = fly(v, 20, lambda v: v.flying_now is Pilot.MODEL)
+    assert started
+    assert v.params.set("HX_PILOT", 0) is None
+    v.param_changed("HX_PILOT")
+    assert v.preflight is not None and not v.preflight.ok and v.plan is None
+    reached, texts, done = fly(v, 40, lambda v: v.flying_now is Pilot.POLICY or v.tracker.passed >= 2)
+    assert done and v.flying_now is Pilot.MODEL and reached == [0, 1]
+    assert "pilot auto: all legs model-based" in texts
+
 def test_mixed_mission_policy_then_model_based():
     """A shifted copy of the circle flown once: policy legs, then the last gate model-based."""
     own = load_track("circle")

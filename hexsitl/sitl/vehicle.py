@@ -136,7 +136,8 @@ class Vehicle:
         return GateTracker(mission.track, once=not mission.repeat) if mission is not None else None
 
     def preflight_check(self):
-        """The policy's PreflightResult, run once per HX_PF_TIME value (None without a policy)."""
+        """The policy's PreflightResult, run once per HX_PF_TIME value (None without a policy).
+        A new verdict clears the leg plan, so the legs are planned again with it."""
         if self.pilot is None:
             return None
         seconds = float(self.params["HX_PF_TIME"])
@@ -146,6 +147,7 @@ class Vehicle:
             self.preflight = check_policy(self.pilot, self.sim.airframes[0], self.config, self.ctrl,
                                           self._pilot_track(), seconds)
             self._preflight_time = seconds
+            self.plan = None
         return self.preflight
 
     def _policy_fit(self) -> bool:
@@ -302,9 +304,16 @@ class Vehicle:
         return CommandResult.ACCEPTED
 
     def param_changed(self, name: str) -> None:
-        """React to a parameter set: HX_PILOT re-plans the legs, HX_MIS_LOOP repeats the mission or not."""
-        if name == "HX_PILOT":
-            self.plan = None
+        """React to a parameter set: HX_PILOT re-plans the legs, HX_MIS_LOOP repeats the mission or not.
+
+        HX_PILOT and HX_PF_TIME also run the preflight check unless the model-based controller
+        flies everything (HX_PILOT = 2): a policy armed model-based has not been checked yet.
+        """
+        if name in ("HX_PILOT", "HX_PF_TIME"):
+            if name == "HX_PILOT":
+                self.plan = None
+            if self.pilot_mode is not PilotMode.MODEL:
+                self.preflight_check()
         elif name == "HX_MIS_LOOP" and self.mission is not None:
             self.mission = self._looped(self.mission)
             self.tracker.once = not self.mission.repeat
