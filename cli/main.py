@@ -26,6 +26,8 @@ COMMANDS = {
     "bench": "hexsitl.cli.bench_cmd:bench",
     "demo": "hexsitl.cli.demo_cmd:demo",
     "cache": "hexsitl.cli.cache_cmd:cache",
+    "optimal": "hexsitl.cli.optimal_cmd:optimal",
+    "view": "hexsitl.cli.view_cmd:view",
 }
 
 
