@@ -32,7 +32,7 @@ def one_training(threads: int, seconds: float) -> float:
 
 
 def measure(threads: int, seconds: float, hog: bool) -> dict:
-    from hexsitl.learning.config import auto_threads, busy_cores
+    from hexsitl.cpu import auto_threads, busy_cores
 
     busy = busy_cores(0.5)
     spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if hog else None

@@ -18,11 +18,11 @@ import tempfile
 import uuid
 import zipfile
 from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
 
 import tomli_w
 
+from hexsitl.enums import ParseEnum
 from hexsitl.errors import ConfigError, ExportError
 from hexsitl.exporters.fmu_build import (
     FmuSources,
@@ -41,7 +41,7 @@ _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _ZIP_TIME = (2024, 1, 1, 0, 0, 0)
 
 
-class FmuKind(str, Enum):
+class FmuKind(ParseEnum, what="FMU kind"):
     """Which FMI interfaces the FMU carries."""
 
     CS = "cs"
@@ -49,14 +49,6 @@ class FmuKind(str, Enum):
     BOTH = "both"
     default = "cs"
 
-    @classmethod
-    def parse(cls, value) -> FmuKind:
-        if isinstance(value, FmuKind):
-            return cls(value.value)
-        try:
-            return cls(str(value))
-        except ValueError:
-            raise ConfigError(f"unknown FMU kind {value!r}; choose 'cs', 'me' or 'both'") from None
 
     @property
     def co_simulation(self) -> bool:

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
 from pathlib import Path
 
 import numpy as np
 
+from hexsitl.enums import ParseEnum
 from hexsitl.errors import ConfigError, ExportError, FileFormatError
 from hexsitl.models.airframe import Airframe
 
@@ -37,21 +37,12 @@ PX4_MAX_ROTORS = 12
 ZERO_BELOW = 1e-12
 
 
-class Px4Format(str, Enum):
+class Px4Format(ParseEnum, what="PX4 format"):
     """Output format: QGroundControl parameter file, or PX4 airframe script lines."""
 
     PARAMS = "params"
     SCRIPT = "script"
     default = "params"
-
-    @classmethod
-    def parse(cls, value) -> Px4Format:
-        if isinstance(value, Px4Format):
-            return cls(value.value)
-        try:
-            return cls(str(value))
-        except ValueError:
-            raise ConfigError(f"unknown PX4 format {value!r}; choose 'params' or 'script'") from None
 
 
 @dataclass(frozen=True)

@@ -158,6 +158,16 @@ def output_file(target, *, force: bool = False, suffixes=()) -> Staged:
     return Staged(check_file_target(target, force=force, suffixes=suffixes), folder=False)
 
 
+def write_text(target, text: str) -> Path:
+    """Write the whole text file `target` (UTF-8) atomically, replacing what is there; returns the path.
+
+    A reader sees the old file or the new one, never half of one; missing parent folders are made.
+    """
+    with output_file(target, force=True) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(target)
+
+
 def _make_parents(folder: Path) -> list[Path]:
     """Create `folder` and its missing parents; returns those created, outermost first."""
     missing = []
@@ -201,4 +211,4 @@ def _remove(path: Path) -> None:
         shutil.rmtree(path, ignore_errors=True)
 
 
-__all__ = ["Staged", "check_file_target", "check_folder_target", "output_file", "output_folder"]
+__all__ = ["Staged", "check_file_target", "check_folder_target", "output_file", "output_folder", "write_text"]

@@ -29,6 +29,10 @@ class FileFormatError(HexsitlError):
         super().__init__(where + problem)
 
 
+class ConfigFileError(FileFormatError, ConfigError):
+    """A config file (evolution, training, comparison) whose keys or values are not a valid config."""
+
+
 class AirframeError(HexsitlError):
     """An airframe that cannot be built (bad genome, colliding motors, ...)."""
 

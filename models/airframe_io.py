@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl.atomic import write_text
 from hexsitl.errors import AirframeError, AirframeFileError
 from hexsitl.models.genome import GENOME_HIGH, GENOME_LOW, MAX_ARMS, MIN_ARMS
 from hexsitl.models.propellers import DEFAULT_PROPELLER, PROPELLERS
@@ -156,11 +157,8 @@ def airframe_to_toml(airframe, description: str | None = None) -> str:
 
 
 def save_airframe(airframe, path, description: str | None = None) -> Path:
-    """Write `airframe` to `path` as TOML; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(airframe_to_toml(airframe, description), encoding="utf-8")
-    return path
+    """Write `airframe` to `path` as TOML atomically (parent folders created); returns the path."""
+    return write_text(path, airframe_to_toml(airframe, description))
 
 
 def _q(text: str) -> str:

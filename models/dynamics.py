@@ -15,6 +15,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from hexsitl.enums import ParseEnum
 from hexsitl.errors import ConfigError
 from hexsitl.models.airframe import GRAVITY, Airframe
 
@@ -24,21 +25,12 @@ DRAG_X = 4.85e-5  # 1/(rad/s) * 1/s: body-x specific drag per unit of sum(omega)
 DRAG_Y = 7.28e-5
 
 
-class Physics(str, Enum):
+class Physics(ParseEnum, what="physics"):
     """Physics setting. `paper` reproduces the paper's public code; `realistic` is hexsitl's."""
 
     PAPER = "paper"
     REALISTIC = "realistic"
     default = "realistic"
-
-    @classmethod
-    def parse(cls, value) -> Physics:
-        if isinstance(value, Physics):
-            return cls(value.value)
-        try:
-            return cls(str(value))
-        except ValueError:
-            raise ConfigError(f"unknown physics {value!r}; choose 'paper' or 'realistic'") from None
 
 
 class Integrator(str, Enum):

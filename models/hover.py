@@ -22,13 +22,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from enum import Enum
 from functools import cache
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from hexsitl.enums import ParseEnum
 from hexsitl.errors import ConfigError, HoverError
 from hexsitl.models.airframe import GRAVITY, Airframe
 from hexsitl.models.genome import MAX_ARMS, MIN_ARMS, random_genome
@@ -41,22 +41,13 @@ FORCE_TOL = 1e-6  # relative error of |Bf u| against m g
 REFERENCE_IDLE = 0.02**2
 
 
-class HoverMode(str, Enum):
+class HoverMode(ParseEnum, what="hover mode"):
     """Which hover the test asks for: any attitude, level, or the paper's reference test."""
 
     FREE = "free"
     LEVEL = "level"
     REFERENCE = "reference"
     default = "free"
-
-    @classmethod
-    def parse(cls, value) -> HoverMode:
-        if isinstance(value, HoverMode):
-            return value
-        try:
-            return cls(str(value))
-        except ValueError:
-            raise ConfigError(f"unknown hover mode {value!r}; choose 'free', 'level' or 'reference'") from None
 
 
 @dataclass(frozen=True)

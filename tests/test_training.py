@@ -245,13 +245,13 @@ def test_a_warm_start_with_keep_best_also_scores_the_policy_it_started_from(run_
 
 @pytest.mark.parametrize("busy, expected", [(0.0, 2), (0.25, 2), (0.26, 1), (1.0, 1), (2.0, 1)])
 def test_auto_threads_uses_a_second_thread_only_on_a_free_core(busy, expected):
-    from hexsitl.learning.config import auto_threads
+    from hexsitl.cpu import auto_threads
 
     assert auto_threads(busy=busy, cores=2, online=2) == expected
 
 
 def test_auto_threads_never_exceeds_the_usable_cores():
-    from hexsitl.learning.config import auto_threads
+    from hexsitl.cpu import auto_threads
 
     assert auto_threads(busy=0.0, cores=1, online=8) == 1
     assert auto_threads(busy=0.0, cores=16, online=16) == 2  # AUTO_MAX_THREADS

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from hexsitl.atomic import write_text
 from hexsitl.errors import TrackError, TrackFileError
 
 if sys.version_info >= (3, 11):
@@ -269,11 +270,8 @@ class Track:
         return "\n".join(out) + "\n"
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the track as TOML to `path` (parent folders created); returns the path."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.to_toml(), encoding="utf-8")
-        return path
+        """Write the track as TOML to `path` atomically (parent folders created); returns the path."""
+        return write_text(path, self.to_toml())
 
     @classmethod
     def load(cls, name_or_path: str | os.PathLike) -> Track:

@@ -14,16 +14,13 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from enum import Enum
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
-import tomli_w
-
-from hexsitl.errors import ConfigError, FileFormatError
+from hexsitl.configfile import ConfigFile
+from hexsitl.errors import ConfigError
 from hexsitl.models.dynamics import Physics
 from hexsitl.models.genome import MAX_ARMS, MIN_ARMS
 from hexsitl.models.propellers import PROPELLERS
-from hexsitl.tomlio import read_toml
 
 #: the production evaluator: real PPO training then the 12 s evaluation rollout
 DEFAULT_EVALUATOR = "hexsitl.evolution.evaluator:train_and_evaluate"
@@ -77,11 +74,15 @@ def _freeze_options(options) -> tuple[tuple[str, Any], ...]:
 
 
 @dataclass(frozen=True)
-class EvolutionConfig:
+class EvolutionConfig(ConfigFile):
     """Everything that determines the result of an evolution run (saved as config.toml).
 
     The algorithm is the paper's (mu + lambda) evolution strategy; see docs/evolution.md.
     """
+
+    KIND: ClassVar[str] = "evolution"
+    HEADER: ClassVar[str] = "# hexsitl evolution config\n"
+    FILE_KEYS: ClassVar[dict[str, str]] = {"lambda_": "lambda"}
 
     #: race track, a bundled name (circle, figure8, shuttlerun, slalom) or a track file
     track: str = "circle"
@@ -228,50 +229,12 @@ class EvolutionConfig:
             raise ConfigError(f"unknown evolution setting(s): {', '.join(sorted(unknown))}")
         return dataclasses.replace(self, **changes)
 
-    # ---- serialisation -------------------------------------------------------------------
+    # ---- serialisation (ConfigFile: from_dict, to_toml, save, load) ----------------------
     def to_dict(self) -> dict:
         """Plain dict with file keys ("lambda", train_options as a table)."""
-        out = {}
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.name == "train_options":
-                value = {k: list(v) if isinstance(v, tuple) else v for k, v in value}
-            out[_key(f.name)] = value
+        out = super().to_dict()
+        out["train_options"] = self.train_options_dict
         return out
-
-    @classmethod
-    def from_dict(cls, data: dict, source=None) -> EvolutionConfig:
-        """Inverse of to_dict; unknown keys raise FileFormatError (from a file) or ConfigError."""
-        if not isinstance(data, dict):
-            raise ConfigError("an evolution config must be a table")
-        known = {_key(f.name): f.name for f in dataclasses.fields(cls)}
-        kwargs = {}
-        for key, value in data.items():
-            if key not in known:
-                problem = f"unknown key; allowed keys: {', '.join(sorted(known))}"
-                if source is not None:
-                    raise FileFormatError(source, key, problem)
-                raise ConfigError(f"{key}: {problem}")
-            kwargs[known[key]] = value
-        return cls(**kwargs)
-
-    def to_toml(self) -> str:
-        return "# hexsitl evolution config\n" + tomli_w.dumps(self.to_dict())
-
-    def save(self, path) -> Path:
-        """Write this config as TOML (exact round trip through `load`)."""
-        path = Path(path)
-        path.write_text(self.to_toml())
-        return path
-
-    @classmethod
-    def load(cls, path) -> EvolutionConfig:
-        path = Path(path)
-        data = read_toml(path)
-        try:
-            return cls.from_dict(data, source=path)
-        except ConfigError as exc:
-            raise FileFormatError(path, None, str(exc)) from None
 
     @classmethod
     def preset_config(cls, preset: str | Preset = Preset.QUICK, **overrides) -> EvolutionConfig:

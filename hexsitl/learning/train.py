@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl.cpu import resolve_threads
 from hexsitl.env.config import EnvConfig, StartConfig
 from hexsitl.learning import artifacts as art
-from hexsitl.learning.config import TrainConfig, resolve_threads
+from hexsitl.learning.config import TrainConfig
 from hexsitl.models.dynamics import PhysicsConfig
 
 

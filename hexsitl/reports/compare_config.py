@@ -6,13 +6,13 @@ import dataclasses
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
-import tomli_w
 
-from hexsitl.errors import ConfigError, FileFormatError, RunStoreError
+from hexsitl.configfile import ConfigFile
+from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig
-from hexsitl.tomlio import read_toml
 
 CONFIG_NAME = "compare.toml"
 #: the paper's four tasks
@@ -112,7 +112,7 @@ def _task_folder(task: str) -> str:
 
 
 @dataclass(frozen=True)
-class CompareConfig:
+class CompareConfig(ConfigFile):
     """Everything that fixes a comparison's result (saved as OUT/compare.toml; fixed on resume).
 
     Attributes:
@@ -129,6 +129,9 @@ class CompareConfig:
         crash_means_zero: the public code's rule, a crash scores 0 gates.
         dynamics_window: sliding-median window (episodes) of the learning-dynamics metrics.
     """
+
+    KIND: ClassVar[str] = "comparison"
+    HEADER: ClassVar[str] = "# hexsitl comparison config\n"
 
     designs: tuple
     tasks: tuple = DEFAULT_TASKS
@@ -184,43 +187,13 @@ class CompareConfig:
     def replace(self, **changes) -> CompareConfig:
         return dataclasses.replace(self, **changes)
 
-    # ---- files ---------------------------------------------------------------------------
+    # ---- files (ConfigFile: from_dict, save, load) -----------------------------------------
     def to_dict(self) -> dict:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["designs"] = [d.to_dict() for d in self.designs]
         out["tasks"] = list(self.tasks)
         out["train_options"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.train_options}
         return out
-
-    @classmethod
-    def from_dict(cls, data: dict, source=None) -> CompareConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        for key in data:
-            if key not in known:
-                problem = f"unknown key; allowed keys: {', '.join(sorted(known))}"
-                if source is not None:
-                    raise FileFormatError(source, key, problem)
-                raise ConfigError(f"{key}: {problem}")
-        return cls(**data)
-
-    def save(self, path) -> Path:
-        """Write as TOML, atomically (a reader never sees half a file); exact round trip through load."""
-        import os
-
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text("# hexsitl comparison config\n" + tomli_w.dumps(self.to_dict()))
-        os.replace(tmp, path)
-        return path
-
-    @classmethod
-    def load(cls, path) -> CompareConfig:
-        path = Path(path)
-        data = read_toml(path)
-        try:
-            return cls.from_dict(data, source=path)
-        except (ConfigError, TypeError) as exc:
-            raise FileFormatError(path, None, str(exc)) from None
 
 
 def build_config(designs, baseline: str = "hexacopter", **fields) -> CompareConfig:

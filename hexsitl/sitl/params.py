@@ -19,12 +19,11 @@ from dataclasses import dataclass
 from enum import IntEnum
 from pathlib import Path
 
-from hexsitl.errors import FileFormatError
+import tomli_w
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from hexsitl.atomic import write_text
+from hexsitl.errors import FileFormatError
+from hexsitl.tomlio import read_toml
 
 
 class ParamType(IntEnum):
@@ -147,10 +146,7 @@ class ParamStore:
         return None
 
     def _load(self, path: Path) -> None:
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise FileFormatError(path, None, f"not a valid parameter file: {exc}") from None
+        data = read_toml(path)
         for name, value in data.items():
             name = LEGACY_NAMES.get(name, name)
             problem = self._problem(name, value)
@@ -177,15 +173,10 @@ class ParamStore:
         return None
 
     def save(self) -> None:
-        """Write all values to the TOML file atomically (temporary file + rename)."""
-        import tomli_w
-
+        """Write all values to the TOML file atomically (hexsitl.atomic: temporary sibling + rename)."""
         if self.path is None:
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_text(tomli_w.dumps(dict(self._values)), encoding="utf-8")
-        os.replace(tmp, self.path)
+        write_text(self.path, tomli_w.dumps(dict(self._values)))
 
 
 class ParamProtocol:
