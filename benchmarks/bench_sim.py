@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/bench_sim.py [--json] [--quick] [--no-peers] [--peer-python PATH]
 (the same as `hexsitl bench sim`; `make bench` runs it). The measuring code is
-`hexsitl.benchmark`; peers run one per subprocess from `hexsitl/bench_peers.py`.
+`hexsitl.bench.throughput`; peers run one per subprocess from `hexsitl/bench/peers.py`.
 
        python benchmarks/bench_sim.py --contention [--batch 4096] [--hogs 1] [--seconds 1]
                                       [--repeats 3] [--json]
@@ -26,7 +26,7 @@ import time
 
 def _rate(step, n: int, seconds: float, repeats: int) -> float:
     """Best steps/s (body- or env-steps: n per call) over `repeats` runs of about `seconds` each."""
-    from hexsitl.bench_peers import best_rate
+    from hexsitl.bench.peers import best_rate
 
     return best_rate(step, seconds, repeats) * n
 
@@ -123,6 +123,6 @@ if __name__ == "__main__":
     if "--contention" in sys.argv[1:]:
         contention(sys.argv[1:])
     else:
-        from hexsitl.benchmark import main
+        from hexsitl.bench.throughput import main
 
         main()

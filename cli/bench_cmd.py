@@ -23,7 +23,7 @@ def bench():
               help="Interpreter that has the peers (l2f, crazyflow, rotorpy) installed.")
 def sim(as_json, quick, no_peers, peer_python):
     """Body-steps/s of the batched simulator for several batch sizes, physics and thread counts."""
-    from hexsitl.benchmark import PEERS, BenchConfig, format_table, run
+    from hexsitl.bench.throughput import PEERS, BenchConfig, format_table, run
 
     make = BenchConfig.quick if quick else BenchConfig
     config = make(peers=() if no_peers else PEERS, peer_python=peer_python)

@@ -1,4 +1,4 @@
-"""`hexsitl cache`: see and clear the cache of compiled C libraries (hexsitl.ccache)."""
+"""`hexsitl cache`: see and clear the cache of compiled C libraries (hexsitl.cbuild.cache)."""
 
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ def cache():
 @click.option("--json", "as_json", is_flag=True, help="Print the cache as JSON.")
 def info(as_json):
     """Show the cache folder, its libraries and leftovers of killed compiles."""
-    from hexsitl import ccache
+    from hexsitl import cbuild
 
-    found = ccache.cache_info()
+    found = cbuild.cache_info()
     if as_json:
         click.echo(json.dumps({
             "folder": str(found.folder), "total_bytes": found.total_bytes,
@@ -48,7 +48,7 @@ def info(as_json):
 @cache.command()
 def clear():
     """Remove every cached library (they are rebuilt when next needed)."""
-    from hexsitl import ccache
+    from hexsitl import cbuild
 
-    removed = ccache.clear_cache()
-    click.echo(f"removed {removed} entries from {ccache.cache_dir()}")
+    removed = cbuild.clear_cache()
+    click.echo(f"removed {removed} entries from {cbuild.cache_dir()}")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from hexsitl import cbuild, ccompiler
+from hexsitl import cbuild
 from hexsitl.errors import ExportError, SimulationError, require
 from hexsitl.exporters.fmu_model import FmuLayout
 from hexsitl.models.dynamics import ParamLayout, Physics, PhysicsConfig
@@ -118,11 +118,11 @@ def generate_sources(functions: dict, layout: FmuLayout, config: PhysicsConfig, 
 
 
 def find_compiler() -> str:
-    """Path of the C compiler (hexsitl.ccompiler's: CC, else gcc, else cc); ExportError when there is
+    """Path of the C compiler (hexsitl.cbuild.find_compiler's: CC, else gcc, else cc); ExportError when there is
     none or HEXSITL_NO_COMPILER is set."""
-    compiler = ccompiler.find_compiler()
+    compiler = cbuild.find_compiler()
     if compiler is None:
-        raise ExportError(f"{ccompiler.no_compiler_reason()}: the FMU binary is compiled at export time")
+        raise ExportError(f"{cbuild.no_compiler_reason()}: the FMU binary is compiled at export time")
     return compiler.path
 
 

@@ -174,7 +174,7 @@ def _make_parents(folder: Path) -> list[Path]:
     while not folder.exists():
         missing.append(folder)
         folder = folder.parent
-    created = []
+    created: list[Path] = []
     for f in reversed(missing):
         try:
             f.mkdir()

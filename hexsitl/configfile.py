@@ -44,6 +44,11 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _fields(cls: type) -> tuple[dataclasses.Field, ...]:
+    """The dataclass fields of a ConfigFile subclass."""
+    return dataclasses.fields(cls)
+
+
 def _nullable(field: dataclasses.Field) -> bool:
     """True when the field's annotation admits None (``X | None``)."""
     kind = field.type if isinstance(field.type, str) else repr(field.type)
@@ -63,12 +68,12 @@ class ConfigFile:
     @classmethod
     def file_keys(cls) -> dict[str, str]:
         """File key -> field name of every field."""
-        return {cls.FILE_KEYS.get(f.name, f.name): f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        return {cls.FILE_KEYS.get(f.name, f.name): f.name for f in _fields(cls)}
 
     def to_dict(self) -> dict:
         """The config as the file's table (plain lists and scalars; None values included)."""
         return {self.FILE_KEYS.get(f.name, f.name): _plain(getattr(self, f.name))
-                for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+                for f in _fields(type(self))}
 
     @classmethod
     def from_dict(cls: type[C], data: Any, source=None) -> C:
@@ -97,7 +102,7 @@ class ConfigFile:
         path = Path(path)
         data = read_toml(path)
         known = cls.file_keys()
-        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        for f in _fields(cls):
             key = next(k for k, name in known.items() if name == f.name)
             if _nullable(f) and key not in data:
                 data[key] = None

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from hexsitl import cbuild, ccache
+from hexsitl import cbuild
+from hexsitl.cbuild import cache as build_cache
 from hexsitl.errors import ExportError, SimulationError
 
 GCC = shutil.which("gcc") or shutil.which("cc")
@@ -108,12 +109,12 @@ def test_a_killed_compile_leaves_nothing_the_next_build_keeps(counted, tmp_path)
     folder = tmp_path / "cache" / "clib"
     leftovers = list(folder.glob(".locktest-*.tmp-*"))
     assert len(leftovers) == 1 and not list(folder.glob("*.so"))
-    assert [p.name for p in ccache.cache_info().leftovers] == [leftovers[0].name]
+    assert [p.name for p in cbuild.cache_info().leftovers] == [leftovers[0].name]
 
     lib = cbuild.load_library(cbuild.build_library(SOURCE, "locktest"))
     assert lib.hexsitl_test_answer() == 42
     assert cbuild.STATS.cleaned == 1 and cbuild.STATS.compiled == 1 and compiles(counted) == 2
-    assert not list(folder.glob(".*")) and ccache.cache_info().leftovers == ()
+    assert not list(folder.glob(".*")) and cbuild.cache_info().leftovers == ()
 
 
 def test_failed_compile_keeps_sources_and_no_library(counted, tmp_path):
@@ -145,11 +146,11 @@ def test_several_files_and_chosen_units(counted):
 def test_clear_skips_a_key_being_compiled(counted, tmp_path):
     path = cbuild.build_library(SOURCE, "locktest")
     other = cbuild.build_library(SOURCE.replace("42", "7"), "locktest")
-    stem = path.name[:-len(ccache.LIBRARY_SUFFIX)]
-    with ccache.key_lock(path.parent, stem):  # as if a process compiled this key now
-        assert ccache.clear_cache() >= 2
+    stem = path.name[:-len(build_cache.LIBRARY_SUFFIX)]
+    with build_cache.key_lock(path.parent, stem):  # as if a process compiled this key now
+        assert cbuild.clear_cache() >= 2
         assert path.exists() and not other.exists()
-    assert ccache.clear_cache() >= 2 and not path.exists()
+    assert cbuild.clear_cache() >= 2 and not path.exists()
     assert list(path.parent.iterdir()) == []
 
 

@@ -9,7 +9,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hexsitl import cbuild, codegen, simulator
+from hexsitl import cbuild, simulator
+from hexsitl.cbuild import codegen
 from hexsitl.errors import ConfigError, SimulationError
 from hexsitl.models.airframe import GRAVITY, Airframe
 from hexsitl.models.dynamics import PhysicsConfig, continuous_dynamics, discrete_step
@@ -389,7 +390,7 @@ def test_bench_sim_cli_quick_json():
 
     from click.testing import CliRunner
 
-    from hexsitl.benchmark import format_table
+    from hexsitl.bench.throughput import format_table
     from hexsitl.cli.bench_cmd import bench
 
     result = CliRunner().invoke(bench, ["sim", "--quick", "--no-peers", "--json"])

@@ -1,6 +1,6 @@
 /* Batch loop of the hexsitl compiled simulator: steps N bodies over contiguous row-major buffers.
  *
- * This file is appended by hexsitl/codegen.py to the kernel it generates from the CasADi
+ * This file is appended by hexsitl/cbuild/codegen.py to the kernel it generates from the CasADi
  * model (models/dynamics.py); it is not compiled on its own. The generated part defines:
  *   HX_PREFIX    unique symbol prefix, e.g. hexsitl_0123456789ab_
  *   HX_NX, HX_NU, HX_NP   state, command and parameter sizes of one body

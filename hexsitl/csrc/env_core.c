@@ -1,7 +1,7 @@
 /* Batched racing-env step of hexsitl in C: the compiled twin of hexsitl/env/core.py.
  *
  * One call of HXE(step) advances every env of a batch: action mapping, the physics step (the
- * batch function generated from the CasADi model by hexsitl/codegen.py, passed in as a function
+ * batch function generated from the CasADi model by hexsitl/cbuild/codegen.py, passed in as a function
  * pointer), gate passing, lap bookkeeping, reward, termination (out of bounds, non-finite),
  * truncation, terminal observation and auto-reset with start states drawn from the same
  * splitmix64 counter RNG and formulas as hexsitl/env/starts.py, then the observation.

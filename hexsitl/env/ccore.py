@@ -2,7 +2,7 @@
 
 `CompiledRaceCore` has the interface and the semantics of `hexsitl.env.core.NumpyRaceCore`.
 Each `step` is one call into hexsitl/csrc/env_core.c, which maps actions to commands, runs the
-physics batch generated from the CasADi model (`hexsitl.codegen`, the same library the
+physics batch generated from the CasADi model (`hexsitl.cbuild.codegen`, the same library the
 Simulator steps with: `Simulator.kernel`, its packed parameters included), then, per env (blocks
 of envs shared by the threads of hexsitl/csrc/pool.c), gate passing, laps, reward, termination,
 terminal observation, auto-reset (start states drawn with the counter RNG of
@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from hexsitl import cbuild, ccompiler
+from hexsitl import cbuild
 from hexsitl.env import core, starts
 from hexsitl.env.config import CrashReason, EnvConfig
 from hexsitl.env.core import StepOut, batch_bodies, body_hover_starts
@@ -38,7 +38,7 @@ from hexsitl.observation import OBS_SIZE, gate_observation
 if TYPE_CHECKING:
     from _ctypes import CFuncPtr
 
-if ccompiler.find_compiler() is None:
+if cbuild.find_compiler() is None:
     raise ImportError("the compiled env core needs a C compiler (none found or HEXSITL_NO_COMPILER set)")
 
 _P = ctypes.c_void_p

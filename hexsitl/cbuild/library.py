@@ -6,8 +6,8 @@ on disk by content and returns its path; `load_library` loads a cached library o
 A library's file name carries a hash of everything that changes the binary: the source files
 (names and text), the compiler's path and version, the flags and, for builds with
 `-march=native`, the processor (model name and feature flags). The cache folder, its layout and
-the per-key lock that makes concurrent cold builders compile once are `hexsitl.ccache`; the
-compiler and its flags are `hexsitl.ccompiler`.
+the per-key lock that makes concurrent cold builders compile once are `hexsitl.cbuild.cache`;
+the compiler and its flags are `hexsitl.cbuild.compiler`.
 
 Compiles run with absolute paths (no change of working directory). HEXSITL_NO_COMPILER=1 makes
 `find_compiler` report no compiler and `build` refuse, for every library: the simulator then
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-from hexsitl.ccache import (
+from hexsitl.cbuild.cache import (
     LIBRARY_SUFFIX,
     SOURCES_SUFFIX,
     WORK_MARK,
@@ -36,7 +36,8 @@ from hexsitl.ccache import (
     leftovers,
     remove,
 )
-from hexsitl.ccompiler import Compiler, compiler_disabled, find_compiler, no_compiler_reason, run_command
+from hexsitl.cbuild.cache import clear_cache as clear_cache_files
+from hexsitl.cbuild.compiler import Compiler, compiler_disabled, find_compiler, no_compiler_reason, run_command
 from hexsitl.errors import SimulationError
 
 
@@ -211,7 +212,13 @@ def forget_loaded():
     _LOADED.clear()
 
 
-# this module's own names, then hexsitl.ccompiler's find_compiler, which tests and scripts
-# import from here
-__all__ = ["STATS", "BuildStats", "build", "build_key", "build_library", "forget_loaded", "load_library",
-           "machine_id", "require_compiler", "find_compiler"]
+def clear_cache() -> int:
+    """`hexsitl.cbuild.cache.clear_cache` (every unlocked library, source, leftover and lock), then
+    forget this process's handles so its next load reads the rebuilt file; returns how many were removed."""
+    removed = clear_cache_files()
+    forget_loaded()
+    return removed
+
+
+__all__ = ["STATS", "BuildStats", "build", "build_key", "build_library", "clear_cache", "forget_loaded",
+           "load_library", "machine_id", "require_compiler"]

@@ -1,7 +1,7 @@
 """The folder of compiled C libraries: its layout, the per-key lock, leftovers, info and clear.
 
 The cache lives in `platformdirs.user_cache_dir("hexsitl")/clib` (override with the environment
-variable HEXSITL_CACHE_DIR). `hexsitl.cbuild` names each library by a key that hashes everything
+variable HEXSITL_CACHE_DIR). `hexsitl.cbuild.library` names each library by a key that hashes everything
 that changes the binary; for each key the folder holds:
 
 - `<name>-<key>.so` the library, moved into place with `os.replace` (never half-written);
@@ -161,8 +161,8 @@ def cache_info() -> CacheInfo:
 def clear_cache() -> int:
     """Remove every library, kept source, leftover and lock whose key no process is compiling
     now; returns how many files or folders were removed. Libraries loaded by running processes
-    stay usable (their mapping outlives the file); this process forgets its handles
-    (`hexsitl.cbuild.forget_loaded`), so its next load reads the rebuilt file."""
+    stay usable (their mapping outlives the file). This process's loaded handles are not
+    touched: `hexsitl.cbuild.library.clear_cache` also forgets them."""
     folder = cache_dir()
     removed = 0
     by_stem: dict[str | None, list[Path]] = {}
@@ -179,7 +179,4 @@ def clear_cache() -> int:
                     removed += 1
             if lock is not None:
                 (folder / lock).unlink(missing_ok=True)  # while still held
-    from hexsitl.cbuild import forget_loaded  # here: cbuild imports this module
-
-    forget_loaded()
     return removed

@@ -1,7 +1,7 @@
-"""Peer-simulator throughput probes, run as standalone scripts by hexsitl.benchmark.
+"""Peer-simulator throughput probes, run as standalone scripts by hexsitl.bench.throughput.
 
-This file imports nothing from hexsitl: `hexsitl.benchmark` runs it as
-`python bench_peers.py <peer> --threads T --min-time S --repeats R` with an interpreter that has
+This file imports nothing from hexsitl: `hexsitl.bench.throughput` runs it as
+`python peers.py <peer> --threads T --min-time S --repeats R` with an interpreter that has
 the peer installed (the `bench` extra, or a separate environment), one peer per process, with
 OMP_NUM_THREADS and SCIPY_ARRAY_API=1 set. Each measurement is printed as one JSON line
 {"sim", "variant", "batch", "steps_per_s", "note"}; a missing peer prints nothing and exits 3.

@@ -3,7 +3,7 @@
 hexsitl is measured in this process: `Simulator.step` in place on a batch of standard
 hexacopters with random commands, after a warm-up, best of a few timed repeats (the machine may
 be shared). Peers (l2f, crazyflow, RotorPy) run one per subprocess with the interpreter given
-(default: this one), from the standalone script `hexsitl/bench_peers.py`, so that a missing or
+(default: this one), from the standalone script `hexsitl/bench/peers.py`, so that a missing or
 failing peer only leaves its rows out. Ratios are against l2f's best dynamics-step rate when l2f
 was measured.
 """
@@ -125,7 +125,7 @@ def measure_hexsitl(physics: str, batch: int, threads: int, min_time: float, rep
 
 def run_peer(name: str, config: BenchConfig, threads: int) -> list[Measurement]:
     """Rows measured by one peer in its own subprocess ([] if it is missing or fails)."""
-    script = Path(__file__).with_name("bench_peers.py")
+    script = Path(__file__).with_name("peers.py")
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), SCIPY_ARRAY_API="1")
     env.pop("PYTHONPATH", None)
     cmd = [config.peer_python, str(script), name, "--threads", str(threads),
