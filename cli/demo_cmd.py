@@ -1,4 +1,8 @@
-"""`hexsitl demo`: the main job end to end on the embedded defaults (about 15 minutes on 2 cores)."""
+"""`hexsitl demo`: the main job end to end on the embedded defaults (about 15 minutes on 2 cores).
+
+The pipeline is hexsitl.demo's; this command parses, builds the DemoConfig, runs it and prints
+each step as it finishes.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +11,6 @@ from pathlib import Path
 import click
 
 from hexsitl.cli.options import force_option
-
-#: the final controller training of the best body (env steps, torch threads: one, because two OpenMP
-#: threads collapse when another process holds a core)
-FINAL_STEPS, FINAL_THREADS = 3_000_000, 1
-#: simulated seconds the SITL vehicle races its mission (the evaluation flight's 12 s)
-SITL_MISSION_S = 12.0
-#: MISSION_ITEM_REACHED count at which the ground station would stop early (the time decides)
-SITL_GATE_CAP = 10_000
 
 
 def _section(title: str):
@@ -36,21 +32,101 @@ def _lap(lap_time) -> str:
     return "no full lap" if lap_time is None else f"lap time {lap_time:.2f} s"
 
 
-def demo_config(track: str, steps: int | None = None, generations: int | None = None):
-    """The demo's evolution: a small run around the hexacopter with inheritance (docs/evolution.md).
+def _rounded(values, digits: int) -> list:
+    import numpy as np
 
-    2 + 2 bodies, 2 generations, starting from one-gene mutants of the hexacopter; new bodies
-    train 6 M steps, offspring 2 M from their parent's policy; one cold fresh-seed retraining of
-    the best body and the baseline. Training starts and keep-best as the lab preset.
-    """
-    from hexsitl.evolution.config import EvolutionConfig
+    return np.round(np.asarray(values, dtype=float), digits).tolist()
 
-    lab = EvolutionConfig.preset_config("lab")
-    config = EvolutionConfig.preset_config(
-        "quick", track=track, mu=2, lambda_=2, generations=2, steps=6_000_000, inherit=True,
-        inherit_steps=2_000_000, init="around:hexacopter", init_mutations=1, fresh_seeds=1,
-        train_options=lab.train_options_dict)
-    return config.replace(**{k: v for k, v in dict(steps=steps, generations=generations).items() if v is not None})
+
+class _Printer:
+    """Prints the demo's steps as the CLI always has: a hexsitl.demo.DemoObserver (by its three hooks)."""
+
+    def __init__(self, config, shown: Path):
+        from hexsitl.demo import Step  # lazy, as run_demo below: hexsitl.demo imports CasADi and the trainer
+
+        self.Step, self.config, self.shown = Step, config, shown
+        self.display = None
+        self.evaluation_gates = None
+
+    def step_started(self, step, plan) -> None:
+        Step, c = self.Step, self.config
+        if step is Step.HEXACOPTER:
+            _section("1. the standard hexacopter")
+        elif step is Step.MODEL_FLIGHT:
+            _section("2. model-based flight (hover allocation + LQR on the CasADi linearisation, realistic physics)")
+        elif step is Step.EVOLUTION:
+            _section(f"3. evolution on {c.track}: every body learns its controller with PPO")
+            click.echo(f"mu={plan.mu} lambda={plan.lambda_} generations={plan.generations}, starting around the "
+                       f"hexacopter, {plan.steps / 1e6:g} M PPO steps per new body, {plan.inherit_steps / 1e6:g} M "
+                       f"for offspring that inherit their parent's controller; {plan.physics} physics; "
+                       f"at most {plan.total_trainings} trainings")
+            from hexsitl.cli.evolve_cmd import EvolutionDisplay  # a sibling command module, loaded when used
+
+            self.display = EvolutionDisplay(True)
+        elif step is Step.BEST_BODY:
+            _section("4. the best body, with a final controller training (as the paper's final evaluations)")
+        elif step is Step.FINAL_TRAINING:
+            click.echo(f"training its controller on for {plan.steps / 1e6:g} M steps from the run's policy "
+                       f"({plan.threads} thread{'s' if plan.threads != 1 else ''}, keeping the best evaluated "
+                       f"policy)")
+        elif step is Step.EXPORTS:
+            _section("5. exports")
+        elif step is Step.SITL_FLIGHT and c.sitl:
+            _section("6. the result as a MAVLink vehicle (pymavlink ground station, fast mode)")
+
+    def evolution_progress(self, progress) -> None:
+        if self.display is not None:
+            self.display(progress)
+
+    def stop_display(self) -> None:
+        if self.display is not None:
+            self.display.stop()
+            self.display = None
+
+    def step_done(self, step, r) -> None:
+        Step, shown = self.Step, self.shown
+        if step is Step.HEXACOPTER:
+            click.echo(f"mass {r.mass:.4f} kg, inertia diag {_rounded(r.inertia_diag, 5)} kg m^2")
+            click.echo(f"hover feasible {r.hover_feasible}: U* = {_rounded(r.hover_u, 4)}, "
+                       f"thrust-to-weight {r.thrust_to_weight:.2f}")
+        elif step is Step.MODEL_FLIGHT:
+            click.echo(f"1 m north, then 1 m east and 1 m up: final error {r.final_error * 100:.2f} cm, "
+                       f"within 5 cm {r.settle_time} s after the last step")
+        elif step is Step.EVOLUTION:
+            self.stop_display()
+            for g in r.generations:
+                click.echo(f"generation {g.generation}: best {_gates(g.best_fitness)}, "
+                           f"population mean {g.mean_fitness:.1f} gates, diversity {g.diversity:.2f}")
+            click.echo(f"best body: individual {r.best_individual}, {_gates(r.best_fitness)} in its "
+                       f"evaluation flight (the hexacopter at a cold budget: {_gates(r.baseline_fitness)})")
+            if r.fresh_seeds:
+                click.echo(f"both retrained from scratch with {len(r.fresh_seeds)} fresh seed(s): best body "
+                           f"{_gate_list(r.fresh_best)}, standard hexacopter {_gate_list(r.fresh_baseline)}")
+            click.secho("What this shows: the whole pipeline on one track in minutes. What it does not: one short "
+                        "run with one retraining per body is no significance test, so it cannot say whether the "
+                        "evolved body is better than the hexacopter; docs/results.md has runs that test that.",
+                        fg="yellow")
+        elif step is Step.BEST_BODY:
+            click.echo(f"mass {r.mass:.3f} kg, hover attitude (deg) {_rounded(r.hover_euler_deg, 1)}, "
+                       f"thrust-to-weight {r.thrust_to_weight:.2f}; drawing -> {shown / r.drawing}")
+        elif step is Step.FINAL_TRAINING:
+            self.evaluation_gates = r.gates
+            crash = "crashed (" + r.crash.replace("_", " ") + ")" if r.crashed else "no crash"
+            click.echo(f"evaluation flight (12 s from the start): {_gates(r.gates)}, {_lap(r.lap_time)}, "
+                       f"{crash}; trajectory -> {shown / r.flight_drawing}")
+        elif step is Step.EXPORTS:
+            click.echo(f"ONNX controller -> {shown / r.onnx} (flies {_gates(r.onnx_gates)} with onnxruntime)")
+            if r.px4 is not None:
+                click.echo(f"PX4 parameters -> {shown / r.px4}")
+            click.echo(f"FMU -> {shown / r.fmu}")
+        elif step is Step.SITL_FLIGHT and r is not None:
+            hb = r.heartbeat
+            click.echo(f"heartbeat {dict(type=hb.type, autopilot=hb.autopilot, sysid=hb.sysid, compid=hb.compid)}; "
+                       f"takeoff to {r.takeoff_altitude:.2f} m; the model-based controller brings it to rest at the "
+                       f"track's start, then the policy races; the mission runs {self.config.sitl_mission_s:g} s of "
+                       f"simulated time, the approach included")
+            click.echo(f"{r.gates_reached} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: "
+                       f"{self.evaluation_gates}); landed {r.landed}, disarmed {r.disarmed}")
 
 
 @click.command()
@@ -65,115 +141,13 @@ def demo(out_dir, force, track, steps, generations, workers, sitl):
     """Hover and fly the standard hexacopter, evolve bodies on TRACK (a small run around the
     hexacopter), compare the best with the baseline, train its controller on, export it (ONNX,
     FMU, PX4) and race it as a MAVLink vehicle from a ground station."""
-    from hexsitl.atomic import check_folder_target, output_folder
+    from hexsitl.demo import DemoConfig, run_demo  # lazy: `hexsitl --help` imports every command module
 
-    check_folder_target(out_dir, force=force)
-    with output_folder(out_dir, force=force) as out:
-        _run(Path(out), Path(out_dir), track, steps, generations, workers, sitl)
-    click.secho(f"\ndemo finished: everything is in {out_dir}", bold=True)
-
-
-def _run(out: Path, shown: Path, track, steps, generations, workers, sitl) -> None:
-    """The demo's steps, writing into `out` (a staging folder) and naming files by `shown`."""
-    import numpy as np
-
-    from hexsitl.evolution.config import ExecutionConfig
-    from hexsitl.evolution.results import export_best, summarise
-    from hexsitl.evolution.runner import evolve
-    from hexsitl.exporters.fmu import export_fmu
-    from hexsitl.exporters.onnx_export import export_onnx
-    from hexsitl.exporters.px4 import export_px4
-    from hexsitl.flight import fly_setpoints
-    from hexsitl.learning import TrainConfig, evaluate, train
-    from hexsitl.learning.artifacts import AIRFRAME
-    from hexsitl.models.airframe import Airframe
-    from hexsitl.models.hover import hover
-    from hexsitl.models.plot import save_airframe_png
-    from hexsitl.tracks import Track
-    from hexsitl.tracks.plot import save_track_png
-
-
-    _section("1. the standard hexacopter")
-    base = Airframe.load("hexacopter")
-    res = hover(base)
-    click.echo(f"mass {base.mass:.4f} kg, inertia diag {np.round(np.diag(base.inertia), 5).tolist()} kg m^2")
-    click.echo(f"hover feasible {res.feasible}: U* = {np.round(res.u, 4).tolist()}, "
-               f"thrust-to-weight {res.thrust_to_weight:.2f}")
-    save_airframe_png(base, out / "hexacopter.png")
-
-    _section("2. model-based flight (hover allocation + LQR on the CasADi linearisation, realistic physics)")
-    flight = fly_setpoints(base, [[0, 0, -1.0], [1.0, 0, -1.0], [1.0, 1.0, -2.0]], seconds_each=4.0)
-    click.echo(f"1 m north, then 1 m east and 1 m up: final error {flight.final_error * 100:.2f} cm, "
-               f"within 5 cm {flight.settle_time} s after the last step")
-
-    _section(f"3. evolution on {track}: every body learns its controller with PPO")
-    config = demo_config(track, steps, generations)
-    run_dir = out / "evolution"
-    click.echo(f"mu={config.mu} lambda={config.lambda_} generations={config.generations}, starting around the "
-               f"hexacopter, {config.steps / 1e6:g} M PPO steps per new body, {config.inherit_steps / 1e6:g} M for "
-               f"offspring that inherit their parent's controller; {config.physics} physics; "
-               f"at most {config.total_trainings} trainings")
-    from hexsitl.cli.evolve_cmd import EvolutionDisplay
-
-    display = EvolutionDisplay(True)
+    given = dict(track=track, steps=steps, generations=generations, workers=workers, sitl=sitl)
+    config = DemoConfig(**{k: v for k, v in given.items() if v is not None})
+    printer = _Printer(config, Path(out_dir))
     try:
-        evolve(config, run_dir, ExecutionConfig(workers=workers), on_progress=display)
+        run_demo(config, out_dir, force=force, observer=printer)
     finally:
-        display.stop()
-    summary = summarise(run_dir)
-    for g in summary["generations"]:
-        click.echo(f"generation {g['generation']}: best {_gates(g['best_fitness'])}, "
-                   f"population mean {g['mean_fitness']:.1f} gates, diversity {g['diversity']:.2f}")
-    fresh = summary["fresh"]
-    click.echo(f"best body: individual {summary['best_individual']}, {_gates(summary['best_fitness'])} in its "
-               f"evaluation flight (the hexacopter at a cold budget: {_gates(summary['baseline_fitness'])})")
-    if fresh["seeds"]:
-        click.echo(f"both retrained from scratch with {len(fresh['seeds'])} fresh seed(s): best body "
-                   f"{_gate_list(fresh['best']['fitness'])}, "
-                   f"standard hexacopter {_gate_list(fresh['baseline']['fitness'])}")
-    click.secho("What this shows: the whole pipeline on one track in minutes. What it does not: one short run "
-                "with one retraining per body is no significance test, so it cannot say whether the evolved "
-                "body is better than the hexacopter; docs/results.md has runs that test that.", fg="yellow")
-
-    _section("4. the best body, with a final controller training (as the paper's final evaluations)")
-    selected = export_best(run_dir, out / "selected")
-    best = Airframe.load(selected / AIRFRAME, allow_collisions=True)
-    save_airframe_png(best, out / "best.png", title=f"best body on {track}")
-    h = hover(best)
-    click.echo(f"mass {best.mass:.3f} kg, hover attitude (deg) {np.round(np.degrees(h.euler), 1).tolist()}, "
-               f"thrust-to-weight {h.thrust_to_weight:.2f}; drawing -> {shown / 'best.png'}")
-    final = TrainConfig(steps=FINAL_STEPS, seed=config.seed, physics=config.physics, threads=FINAL_THREADS,
-                        keep_best_every=FINAL_STEPS // 6, **{k: v for k, v in config.train_options_dict.items()
-                                                            if k != "keep_best_every"})
-    click.echo(f"training its controller on for {FINAL_STEPS / 1e6:g} M steps from the run's policy "
-               f"({FINAL_THREADS} thread{'s' if FINAL_THREADS != 1 else ''}, keeping the best evaluated policy)")
-    train(best, Track.load(track), final, out / "best", init_from=selected)
-    best_dir = out / "best"
-    (best_dir / "evolution.json").write_bytes((selected / "evolution.json").read_bytes())
-    ev = evaluate(best_dir)
-    save_track_png(Track.load(track), out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds,
-                   dt=ev.dt)
-    click.echo(f"evaluation flight (12 s from the start): {_gates(ev.gates)}, {_lap(ev.lap_time)}, "
-               f"{'crashed (' + ev.crash.replace('_', ' ') + ')' if ev.crashed else 'no crash'}; "
-               f"trajectory -> {shown / 'best-flight.png'}")
-
-    _section("5. exports")
-    onnx_path = export_onnx(best_dir, out / "best.onnx")
-    click.echo(f"ONNX controller -> {shown / 'best.onnx'} (flies {_gates(evaluate(onnx_path).gates)} with "
-               "onnxruntime)")
-    if h.feasible:
-        export_px4(best, out / "best.params")
-        click.echo(f"PX4 parameters -> {shown / 'best.params'}")
-    export_fmu(best, out / "best.fmu")
-    click.echo(f"FMU -> {shown / 'best.fmu'}")
-
-    if sitl:
-        _section("6. the result as a MAVLink vehicle (pymavlink ground station, fast mode)")
-        from hexsitl.sitl.demo_flight import fly_mission
-
-        r = fly_mission(onnx_path, gates=SITL_GATE_CAP, mission_s=SITL_MISSION_S)
-        click.echo(f"heartbeat {r['heartbeat']}; takeoff to {r['takeoff_altitude']:.2f} m; the model-based "
-                   f"controller brings it to rest at the track's start, then the policy races; the mission "
-                   f"runs {SITL_MISSION_S:g} s of simulated time, the approach included")
-        click.echo(f"{r['gates_reached']} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: "
-                   f"{ev.gates}); landed {r['landed']}, disarmed {r['disarmed']}")
+        printer.stop_display()
+    click.secho(f"\ndemo finished: everything is in {out_dir}", bold=True)

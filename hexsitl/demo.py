@@ -1,0 +1,404 @@
+"""The demo pipeline (`hexsitl demo`): hover, fly, evolve, train on, export and race the result over MAVLink.
+
+    result = run_demo(DemoConfig(), "demo-out")
+
+runs the whole chain on the embedded defaults (about 15 minutes on 2 cores) and returns a
+DemoResult: one typed result per step, file paths relative to the output folder. Every budget is
+a field of DemoConfig (today's values are its defaults), so a test runs the same chain at a tiny
+budget. The steps, in order (Step):
+
+1. HEXACOPTER: the standard hexacopter's mass, inertia and hover (and its drawing);
+2. MODEL_FLIGHT: model-based flight (hover allocation + LQR, realistic physics) to three setpoints;
+3. EVOLUTION: a small run around the hexacopter with inheritance (docs/evolution.md), every body
+   learning its controller with PPO, plus a fresh-seed retraining of the best body and baseline;
+4. BEST_BODY then FINAL_TRAINING: the best body, its controller trained on (as the paper's final
+   evaluations) and its 12 s evaluation flight;
+5. EXPORTS: ONNX controller (evaluated again with onnxruntime), PX4 parameters (when it
+   hovers), FMU;
+6. SITL_FLIGHT: the ONNX policy as a MAVLink vehicle, raced from hexsitl.sitl.ground_station.
+
+A caller follows the run through a DemoObserver (the CLI prints each step from it). A new step
+is a Step member in its place, a function in `_STEPS`, and a field of DemoResult.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+
+from hexsitl.atomic import check_folder_target, output_folder
+from hexsitl.errors import ConfigError
+from hexsitl.evolution.config import PRESETS, EvolutionConfig, ExecutionConfig
+from hexsitl.evolution.results import export_best, summarise
+from hexsitl.evolution.runner import evolve
+from hexsitl.exporters.fmu import export_fmu
+from hexsitl.exporters.onnx_export import export_onnx
+from hexsitl.exporters.px4 import export_px4
+from hexsitl.flight import fly_setpoints
+from hexsitl.learning import TrainConfig, evaluate, train
+from hexsitl.learning.artifacts import AIRFRAME
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.hover import hover
+from hexsitl.models.plot import save_airframe_png
+from hexsitl.sitl.ground_station import MissionFlight, fly_mission
+from hexsitl.tracks import Track
+from hexsitl.tracks.plot import save_track_png
+
+#: the model-based flight's setpoints (NED, m): 1 m north, then 1 m east and 1 m up
+SETPOINTS = ((0.0, 0.0, -1.0), (1.0, 0.0, -1.0), (1.0, 1.0, -2.0))
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Every choice and budget of the demo; the defaults are `hexsitl demo`'s.
+
+    Evolution (docs/evolution.md): mu + lambda_ bodies for `generations` generations starting
+    from one-gene mutants (`init_mutations`) of the hexacopter; new bodies train `steps` PPO
+    steps, offspring `inherit_steps` from their parent's policy; `fresh_seeds` cold retrainings
+    of the best body and the baseline; `train_options`: TrainConfig fields of every training
+    ((key, value) pairs; default the lab preset's training starts and keep-best); `workers`:
+    concurrent trainings (0 = cores).
+    Final training of the best body: `final_steps` env steps on `final_threads` torch threads
+    (one: two OpenMP threads collapse when another process holds a core), keeping the best
+    evaluated policy every `final_keep_best_every` steps (None: a sixth of final_steps).
+    Model-based flight: `setpoint_seconds` s at each of SETPOINTS.
+    SITL flight (`sitl`): the mission runs `sitl_mission_s` simulated s (the evaluation
+    flight's 12 s), the ground station would stop early at `sitl_gate_cap` gates (the time
+    decides), and the whole flight has `sitl_timeout_s` wall-clock s.
+    """
+
+    track: str = "circle"
+    mu: int = 2
+    lambda_: int = 2
+    generations: int = 2
+    steps: int = 6_000_000
+    inherit_steps: int = 2_000_000
+    init_mutations: int = 1
+    fresh_seeds: int = 1
+    train_options: tuple = PRESETS["lab"].train_options
+    workers: int = 0
+    final_steps: int = 3_000_000
+    final_threads: int = 1
+    final_keep_best_every: int | None = None
+    setpoint_seconds: float = 4.0
+    sitl: bool = True
+    sitl_mission_s: float = 12.0
+    sitl_gate_cap: int = 10_000
+    sitl_timeout_s: float = 90.0
+
+    def __post_init__(self):
+        if isinstance(self.train_options, dict):
+            object.__setattr__(self, "train_options", tuple(sorted(self.train_options.items())))
+        for name in ("final_steps", "final_threads", "sitl_gate_cap"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
+        if self.final_keep_best_every is not None and not (
+                isinstance(self.final_keep_best_every, int) and self.final_keep_best_every >= 1):
+            raise ConfigError(f"final_keep_best_every must be an integer >= 1, got {self.final_keep_best_every!r}")
+        if not (isinstance(self.workers, int) and self.workers >= 0):
+            raise ConfigError(f"workers must be an integer >= 0, got {self.workers!r}")
+        for name in ("setpoint_seconds", "sitl_mission_s", "sitl_timeout_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be a positive number of seconds, got {value!r}")
+        self.evolution_config()  # the evolution's own checks
+
+    def evolution_config(self) -> EvolutionConfig:
+        """The demo's evolution: the quick preset with the demo's population, budgets and training options."""
+        return EvolutionConfig.preset_config(
+            "quick", track=self.track, mu=self.mu, lambda_=self.lambda_, generations=self.generations,
+            steps=self.steps, inherit=True, inherit_steps=self.inherit_steps, init="around:hexacopter",
+            init_mutations=self.init_mutations, fresh_seeds=self.fresh_seeds, train_options=self.train_options)
+
+    def final_train_config(self, evolution: EvolutionConfig) -> TrainConfig:
+        """The best body's final training: the run's seed, physics and training options, the demo's budget."""
+        keep = self.final_keep_best_every if self.final_keep_best_every is not None else self.final_steps // 6
+        options = {k: v for k, v in evolution.train_options_dict.items() if k != "keep_best_every"}
+        return TrainConfig(steps=self.final_steps, seed=evolution.seed, physics=evolution.physics,
+                           threads=self.final_threads, keep_best_every=max(1, keep), **options)
+
+
+class Step(Enum):
+    """The demo's steps in the order they run (a new one goes in its place here and in _STEPS)."""
+
+    HEXACOPTER = "hexacopter"
+    MODEL_FLIGHT = "model flight"
+    EVOLUTION = "evolution"
+    BEST_BODY = "best body"
+    FINAL_TRAINING = "final training"
+    EXPORTS = "exports"
+    SITL_FLIGHT = "sitl flight"
+
+
+@dataclass(frozen=True)
+class HexacopterResult:
+    """The standard hexacopter: mass (kg), inertia diagonal (kg m^2), its hover and its drawing."""
+
+    mass: float
+    inertia_diag: tuple[float, float, float]
+    hover_feasible: bool
+    hover_u: tuple[float, ...]
+    thrust_to_weight: float
+    drawing: Path
+
+
+@dataclass(frozen=True)
+class ModelFlightResult:
+    """The model-based setpoint flight: the last setpoint's final error (m) and settle time (s, or None)."""
+
+    setpoints: tuple[tuple[float, float, float], ...]
+    seconds_each: float
+    final_error: float
+    settle_time: float | None
+
+
+@dataclass(frozen=True)
+class GenerationStats:
+    """One generation of the run: its best and mean fitness (gates) and its diversity."""
+
+    generation: int
+    best_fitness: float | None
+    mean_fitness: float
+    diversity: float
+
+
+@dataclass(frozen=True)
+class EvolutionResult:
+    """The evolution run: its folder, per-generation stats, the best body and the fresh-seed retrainings.
+
+    best_fitness / baseline_fitness: gates in their evaluation flights (the hexacopter at a cold
+    budget); fresh_seeds: the retraining seeds; fresh_best / fresh_baseline: their gates.
+    """
+
+    run_dir: Path
+    generations: tuple[GenerationStats, ...]
+    best_individual: str | int | None
+    best_fitness: float | None
+    baseline_fitness: float | None
+    fresh_seeds: tuple[int, ...]
+    fresh_best: tuple[float, ...]
+    fresh_baseline: tuple[float, ...]
+    trainings: int
+
+
+@dataclass(frozen=True)
+class BestBodyResult:
+    """The run's best body as exported (`selected`, a training folder), its hover and drawing."""
+
+    selected: Path
+    airframe: Airframe = field(repr=False)
+    mass: float
+    hover_feasible: bool
+    hover_euler_deg: tuple[float, float, float]
+    thrust_to_weight: float
+    drawing: Path
+
+
+@dataclass(frozen=True)
+class FinalTrainingResult:
+    """The best body's final training (`policy_dir`, a training folder) and its evaluation flight.
+
+    gates, lap_time (s or None), crashed and crash: the evaluation flight's; flight_drawing: its
+    trajectory on the track.
+    """
+
+    policy_dir: Path
+    steps: int
+    threads: int
+    gates: float
+    lap_time: float | None
+    crashed: bool
+    crash: str | None
+    flight_drawing: Path
+
+
+@dataclass(frozen=True)
+class ExportsResult:
+    """The exported files: ONNX controller (and the gates it flies with onnxruntime), PX4 params (or None), FMU."""
+
+    onnx: Path
+    onnx_gates: float
+    px4: Path | None
+    fmu: Path
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What the demo did, one result per step; paths are relative to the output folder.
+
+    sitl: the SITL flight (hexsitl.sitl.ground_station.MissionFlight), None with `sitl` off.
+    """
+
+    config: DemoConfig
+    hexacopter: HexacopterResult
+    model_flight: ModelFlightResult
+    evolution: EvolutionResult
+    best: BestBodyResult
+    final: FinalTrainingResult
+    exports: ExportsResult
+    sitl: MissionFlight | None
+
+
+class DemoObserver:
+    """What a caller hears while the demo runs; every hook does nothing here (subclass to follow the run).
+
+    step_started(step, plan): before a step; plan is the EvolutionConfig of EVOLUTION, the
+    TrainConfig of FINAL_TRAINING, the DemoConfig of SITL_FLIGHT, else None.
+    step_done(step, result): after it, with the step's result (None for a step that was skipped).
+    evolution_progress(progress): the evolution runner's progress events (its on_progress).
+    """
+
+    def step_started(self, step: Step, plan) -> None:
+        pass
+
+    def step_done(self, step: Step, result) -> None:
+        pass
+
+    def evolution_progress(self, progress) -> None:
+        pass
+
+
+class _Run:
+    """One run's state: config, output folder (`out`, written into), observer and the results so far."""
+
+    def __init__(self, config: DemoConfig, out: Path, observer: DemoObserver):
+        self.config, self.out, self.observer = config, out, observer
+        self.track = Track.load(config.track)
+        self.evolution_config = config.evolution_config()
+        self.results: dict[Step, object] = {}
+
+    def result(self, step: Step):
+        return self.results[step]
+
+
+def _hexacopter(run: _Run) -> HexacopterResult:
+    base = Airframe.load("hexacopter")
+    res = hover(base)
+    save_airframe_png(base, run.out / "hexacopter.png")
+    diag = np.diag(base.inertia)
+    return HexacopterResult(mass=float(base.mass), inertia_diag=(float(diag[0]), float(diag[1]), float(diag[2])),
+                            hover_feasible=bool(res.feasible), hover_u=tuple(float(u) for u in res.u),
+                            thrust_to_weight=float(res.thrust_to_weight), drawing=Path("hexacopter.png"))
+
+
+def _model_flight(run: _Run) -> ModelFlightResult:
+    seconds = run.config.setpoint_seconds
+    flight = fly_setpoints(Airframe.load("hexacopter"), [list(p) for p in SETPOINTS], seconds_each=seconds)
+    return ModelFlightResult(setpoints=SETPOINTS, seconds_each=seconds, final_error=float(flight.final_error),
+                             settle_time=flight.settle_time)
+
+
+def _evolution(run: _Run) -> EvolutionResult:
+    run_dir = run.out / "evolution"
+    evolve(run.evolution_config, run_dir, ExecutionConfig(workers=run.config.workers),
+           on_progress=run.observer.evolution_progress)
+    summary = summarise(run_dir)
+    gens = tuple(GenerationStats(generation=int(g["generation"]), best_fitness=g["best_fitness"],
+                                 mean_fitness=float(g["mean_fitness"]), diversity=float(g["diversity"]))
+                 for g in summary["generations"])
+    fresh = summary["fresh"]
+    seeds = tuple(fresh["seeds"] or ())
+    return EvolutionResult(
+        run_dir=Path("evolution"), generations=gens, best_individual=summary["best_individual"],
+        best_fitness=summary["best_fitness"], baseline_fitness=summary["baseline_fitness"], fresh_seeds=seeds,
+        fresh_best=tuple(fresh["best"]["fitness"]) if seeds else (),
+        fresh_baseline=tuple(fresh["baseline"]["fitness"]) if seeds else (),
+        trainings=summary["progress"]["trainings_done"])
+
+
+def _best_body(run: _Run) -> BestBodyResult:
+    selected = export_best(run.out / "evolution", run.out / "selected")
+    best = Airframe.load(selected / AIRFRAME, allow_collisions=True)
+    save_airframe_png(best, run.out / "best.png", title=f"best body on {run.config.track}")
+    h = hover(best)
+    euler = np.degrees(h.euler)
+    return BestBodyResult(selected=Path("selected"), airframe=best, mass=float(best.mass),
+                          hover_feasible=bool(h.feasible),
+                          hover_euler_deg=(float(euler[0]), float(euler[1]), float(euler[2])),
+                          thrust_to_weight=float(h.thrust_to_weight), drawing=Path("best.png"))
+
+
+def _final_training(run: _Run) -> FinalTrainingResult:
+    final = run.config.final_train_config(run.evolution_config)
+    selected = run.out / "selected"
+    best_dir = run.out / "best"
+    train(run.result(Step.BEST_BODY).airframe, run.track, final, best_dir, init_from=selected)
+    (best_dir / "evolution.json").write_bytes((selected / "evolution.json").read_bytes())
+    ev = evaluate(best_dir)
+    save_track_png(run.track, run.out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds, dt=ev.dt)
+    return FinalTrainingResult(policy_dir=Path("best"), steps=int(final.steps or 0), threads=int(final.threads),
+                               gates=ev.gates, lap_time=ev.lap_time, crashed=bool(ev.crashed),
+                               crash=ev.crash if ev.crashed else None, flight_drawing=Path("best-flight.png"))
+
+
+def _exports(run: _Run) -> ExportsResult:
+    onnx_path = export_onnx(run.out / "best", run.out / "best.onnx")
+    onnx_gates = evaluate(onnx_path).gates
+    body: BestBodyResult = run.result(Step.BEST_BODY)  # type: ignore[assignment]
+    px4 = None
+    if body.hover_feasible:
+        export_px4(body.airframe, run.out / "best.params")
+        px4 = Path("best.params")
+    export_fmu(body.airframe, run.out / "best.fmu")
+    return ExportsResult(onnx=Path("best.onnx"), onnx_gates=onnx_gates, px4=px4, fmu=Path("best.fmu"))
+
+
+def _sitl_flight(run: _Run) -> MissionFlight | None:
+    if not run.config.sitl:
+        return None
+    return fly_mission(run.out / "best.onnx", gates=run.config.sitl_gate_cap, mission_s=run.config.sitl_mission_s,
+                       timeout_s=run.config.sitl_timeout_s)
+
+
+#: each step's function, in Step order
+_STEPS: dict[Step, Callable[[_Run], object]] = {
+    Step.HEXACOPTER: _hexacopter,
+    Step.MODEL_FLIGHT: _model_flight,
+    Step.EVOLUTION: _evolution,
+    Step.BEST_BODY: _best_body,
+    Step.FINAL_TRAINING: _final_training,
+    Step.EXPORTS: _exports,
+    Step.SITL_FLIGHT: _sitl_flight,
+}
+
+
+def _plan(run: _Run, step: Step):
+    if step is Step.EVOLUTION:
+        return run.evolution_config
+    if step is Step.FINAL_TRAINING:
+        return run.config.final_train_config(run.evolution_config)
+    if step is Step.SITL_FLIGHT:
+        return run.config
+    return None
+
+
+def run_steps(config: DemoConfig, out, observer: DemoObserver | None = None) -> DemoResult:
+    """Run every step writing into the existing folder `out` (no staging; see run_demo)."""
+    observer = observer if observer is not None else DemoObserver()
+    run = _Run(config, Path(out), observer)
+    for step in Step:
+        observer.step_started(step, _plan(run, step))
+        run.results[step] = _STEPS[step](run)
+        observer.step_done(step, run.results[step])
+    r = run.results
+    return DemoResult(config=config, hexacopter=r[Step.HEXACOPTER], model_flight=r[Step.MODEL_FLIGHT],  # type: ignore[arg-type]
+                      evolution=r[Step.EVOLUTION], best=r[Step.BEST_BODY],  # type: ignore[arg-type]
+                      final=r[Step.FINAL_TRAINING], exports=r[Step.EXPORTS],  # type: ignore[arg-type]
+                      sitl=r[Step.SITL_FLIGHT])  # type: ignore[arg-type]
+
+
+def run_demo(config: DemoConfig, out_dir, *, force: bool = False, observer: DemoObserver | None = None) -> DemoResult:
+    """Run the demo into the new folder `out_dir` (staged beside it and renamed into place when complete).
+
+    force: replace a folder that holds something (a previous demo's output). Raises OutputError
+    for a folder that may not be written, before anything runs.
+    """
+    check_folder_target(out_dir, force=force)
+    with output_folder(out_dir, force=force) as out:
+        return run_steps(config, Path(out), observer)

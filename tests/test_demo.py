@@ -1,0 +1,187 @@
+"""Smoke test of hexsitl.demo: the WHOLE `hexsitl demo` chain at a tiny budget, its outputs checked by value.
+
+One run (module fixture) of every step: hexacopter, model-based flight, a real evolution (1 + 1
+bodies, one generation, one PPO rollout of 32 envs x 64 steps per training, one fresh seed),
+the final training, the ONNX / PX4 / FMU exports and the SITL flight over MAVLink from the
+ground station (3 simulated s of mission). It prints through the CLI's printer, so the
+command's output is checked from the same run. About half a minute on 2 busy cores; nothing
+here depends on how long it took. The tiny policies fly no gates in the evaluation flight; the
+SITL vehicle flies the legs of a policy that fails its preflight model-based, so its gates are
+whatever that flight reports, and the test checks they agree everywhere they are written.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import zipfile
+
+import click
+import numpy as np
+import pytest
+
+from hexsitl.cli.demo_cmd import _Printer
+from hexsitl.demo import (
+    SETPOINTS,
+    DemoConfig,
+    DemoObserver,
+    DemoResult,
+    Step,
+    run_demo,
+)
+from hexsitl.errors import ConfigError, OutputError
+
+MISSING = [name for name in ("pymavlink", "onnxruntime", "onnx", "torch", "stable_baselines3")
+           if importlib.util.find_spec(name) is None]
+pytestmark = [
+    pytest.mark.integration,
+    pytest.mark.skipif(bool(MISSING), reason=f"the demo needs {', '.join(MISSING)} (extras: learning, export, sitl)"),
+    pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None,
+                       reason="the demo's FMU export compiles with gcc"),
+]
+
+TINY_PPO = {"n_envs": 32, "n_steps": 64, "batch_size": 512, "n_epochs": 1}
+TINY = DemoConfig(mu=1, lambda_=1, generations=1, steps=2048, inherit_steps=2048, fresh_seeds=1,
+                  train_options=TINY_PPO, workers=1, final_steps=2048, sitl_mission_s=3.0)
+
+
+class Recorder(_Printer):
+    """The CLI's printer, also recording the order of the hooks it heard."""
+
+    def __init__(self, config, shown):
+        super().__init__(config, shown)
+        self.heard: list[tuple[str, Step]] = []
+        self.progress = 0
+
+    def step_started(self, step, plan):
+        self.heard.append(("start", step))
+        super().step_started(step, plan)
+
+    def step_done(self, step, result):
+        self.heard.append(("done", step))
+        super().step_done(step, result)
+
+    def evolution_progress(self, progress):
+        self.progress += 1
+        super().evolution_progress(progress)
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "out"
+    recorder = Recorder(TINY, out)
+    with pytest.MonkeyPatch.context() as mp:  # the printer writes with click.echo: capture it here
+        lines: list[str] = []
+        mp.setattr(click, "echo", lambda message="", **kw: lines.append(str(message)))
+        mp.setattr(click, "secho", lambda message="", **kw: lines.append(str(message)))
+        result = run_demo(TINY, out, observer=recorder)
+    return result, out, recorder, "\n".join(lines)
+
+
+def test_every_step_ran_in_order(demo):
+    result, out, recorder, _ = demo
+    assert isinstance(result, DemoResult) and result.config == TINY
+    assert recorder.heard == [(kind, step) for step in Step for kind in ("start", "done")]
+    assert recorder.progress > 0  # the evolution reported its progress
+
+
+def test_outputs_exist_and_load(demo):
+    result, out, _, _ = demo
+    from hexsitl.exporters.px4 import read_params_file
+    from hexsitl.learning import evaluate
+    from hexsitl.models.airframe import Airframe
+    from hexsitl.policy.onnx import read_metadata
+
+    for png in (result.hexacopter.drawing, result.best.drawing, result.final.flight_drawing):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the exported body is the evolution's best, and the ONNX policy says so in its metadata
+    selected = Airframe.load(out / result.best.selected / "airframe.toml", allow_collisions=True)
+    assert np.array_equal(selected.genome, result.best.airframe.genome)
+    assert result.best.mass == pytest.approx(selected.mass)
+    meta = read_metadata(out / result.exports.onnx)
+    assert np.array_equal(meta.airframe.genome, selected.genome) and meta.n_rotors == len(selected.genome)
+    assert meta.airframe.mass == pytest.approx(selected.mass)
+    assert meta.track.name == TINY.track and meta.physics.physics.value == TINY.evolution_config().physics
+    assert meta.training["steps"] == TINY.final_steps
+    # the ONNX controller flies what the final training's evaluation flew
+    assert evaluate(out / result.exports.onnx).gates == result.exports.onnx_gates == result.final.gates
+    assert evaluate(out / result.final.policy_dir).gates == result.final.gates
+    params = read_params_file(out / result.exports.px4)
+    assert params["CA_ROTOR_COUNT"][0] == len(selected.genome)
+    with zipfile.ZipFile(out / result.exports.fmu) as fmu:
+        assert "modelDescription.xml" in fmu.namelist()
+    assert json.loads((out / result.final.policy_dir / "evolution.json").read_text()) == json.loads(
+        (out / result.best.selected / "evolution.json").read_text())
+
+
+def test_typed_results_are_sane(demo):
+    result, out, _, _ = demo
+    h = result.hexacopter
+    assert h.hover_feasible and len(h.hover_u) == 6 and all(0 < u < 1 for u in h.hover_u)
+    assert h.thrust_to_weight > 1 and h.mass > 0 and all(i > 0 for i in h.inertia_diag)
+    mf = result.model_flight
+    assert mf.setpoints == SETPOINTS and mf.seconds_each == TINY.setpoint_seconds and mf.final_error < 0.05
+    ev = result.evolution
+    assert (out / ev.run_dir).is_dir() and [g.generation for g in ev.generations] == [0, 1]
+    assert ev.trainings == 5  # 1 initial + 1 offspring + 1 baseline + 2 fresh (best and baseline, one seed)
+    assert len(ev.fresh_seeds) == 1 and len(ev.fresh_best) == len(ev.fresh_baseline) == 1
+    assert ev.best_fitness == max(g.best_fitness for g in ev.generations)
+    assert result.final.steps == TINY.final_steps and result.final.threads == TINY.final_threads
+    assert result.final.crashed == (result.final.crash is not None)
+    assert (result.exports.px4 is not None) == result.best.hover_feasible
+
+
+def test_sitl_flight_agrees_with_its_log(demo):
+    result, _, _, _ = demo
+    s = result.sitl
+    assert s is not None and s.exit_code == 0 and "handler errors 0" in s.sitl_summary
+    assert s.track == TINY.track and s.landed and s.disarmed and s.takeoff_altitude == pytest.approx(2.0, abs=0.2)
+    n_gates = 4  # the circle's gates; the mission loops
+    assert s.gates_reached == len(s.gate_seqs) and s.gate_seqs == tuple(i % n_gates for i in range(s.gates_reached))
+    reached = [e for e in s.events if e.startswith("gate reached: item ")]
+    assert [int(e.split()[3]) for e in reached] == list(s.gate_seqs)
+    assert f"mission time of {TINY.sitl_mission_s:g} s over: {s.gates_reached} of {TINY.sitl_gate_cap} gates" \
+        in s.events
+
+
+def test_cli_printer_output(demo):
+    result, out, _, text = demo
+    s = result.sitl
+    assert f"ONNX controller -> {out / 'best.onnx'}" in text and f"FMU -> {out / 'best.fmu'}" in text
+    assert f"{s.gates_reached} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: " \
+           f"{result.final.gates}); landed True, disarmed True" in text
+    assert f"training its controller on for {TINY.final_steps / 1e6:g} M steps" in text
+    assert text.count("generation ") >= 2 and "heartbeat {'type': 13, 'autopilot': 0, 'sysid': 1, 'compid': 1}" in text
+
+
+def test_defaults_are_the_demo_budget():
+    c = DemoConfig()
+    evo = c.evolution_config()
+    assert (evo.mu, evo.lambda_, evo.generations, evo.steps, evo.inherit_steps) == (2, 2, 2, 6_000_000, 2_000_000)
+    assert evo.inherit and evo.init == "around:hexacopter" and evo.init_mutations == 1 and evo.fresh_seeds == 1
+    assert evo.train_options_dict == {"keep_best_every": 1_000_000, "random_gate": 0.75}  # the lab preset's
+    final = c.final_train_config(evo)
+    assert (final.steps, final.threads, final.keep_best_every, final.random_gate) == (3_000_000, 1, 500_000, 0.75)
+    assert (c.sitl_mission_s, c.sitl_gate_cap) == (12.0, 10_000)
+
+
+@pytest.mark.parametrize("changes", [dict(final_steps=0), dict(final_threads=0), dict(sitl_mission_s=0.0),
+                                     dict(sitl_timeout_s=float("nan")), dict(workers=-1), dict(mu=0),
+                                     dict(final_keep_best_every=0), dict(train_options={"steps": 5})])
+def test_bad_config_is_refused(changes):
+    with pytest.raises(ConfigError):
+        DemoConfig(**changes)
+
+
+def test_occupied_folder_refused_before_anything_runs(tmp_path):
+    (tmp_path / "keep.txt").write_text("x")
+    heard = []
+
+    class Listening(DemoObserver):
+        def step_started(self, step, plan):
+            heard.append(step)
+
+    with pytest.raises(OutputError):
+        run_demo(TINY, tmp_path, observer=Listening())
+    assert heard == [] and (tmp_path / "keep.txt").read_text() == "x"
