@@ -25,11 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import layout
+
 
 def training_folders(paths, kinds) -> list[tuple[str, Path]]:
     out = []
     for p in map(Path, paths):
-        if (p / "run.sqlite").is_file():
+        if (p / layout.RUN_STORE).is_file():
             from hexsitl.evolution.store import RunStore
 
             with RunStore.open(p) as store:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from hexsitl import layout
 from hexsitl.cli.options import Finite, force_option, start_new
 from hexsitl.cli.progress import TrainingsBar
 from hexsitl.errors import ConfigError
@@ -65,7 +66,7 @@ def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, ev
     from hexsitl.cli.evolve_cmd import _parse_set
     from hexsitl.evolution.config import DEFAULT_EVALUATOR, ExecutionConfig
     from hexsitl.reports.compare import run_compare, start_compare
-    from hexsitl.reports.compare_config import CONFIG_NAME, build_config
+    from hexsitl.reports.compare_config import build_config
     from hexsitl.reports.compare_report import write_compare_report
 
     if (out is None) == (resume_dir is None):
@@ -94,7 +95,7 @@ def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, ev
         config = build_config(names, baseline, tasks=tuple(_split([tasks])), repeats=repeats, steps=steps,
                               physics=physics, threads=threads, seed=seed,
                               evaluator=evaluator or DEFAULT_EVALUATOR, **extra)
-        start_new(out, force, lambda folder: start_compare(folder, config), "a comparison", CONFIG_NAME)
+        start_new(out, force, lambda folder: start_compare(folder, config), "a comparison", layout.COMPARE_CONFIG)
         folder = out
     display = _Display(not quiet)
     try:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from hexsitl import layout
 from hexsitl.atomic import output_folder
 from hexsitl.errors import RunStoreError
 
@@ -34,7 +35,7 @@ def force_option(what: str):
     return click.option("--force", is_flag=True, help=f"Replace {what} if it exists (default: refuse).")
 
 
-def start_new(out: Path, force: bool, create, kind: str, marker: str = "run.sqlite") -> None:
+def start_new(out: Path, force: bool, create, kind: str, marker: str = layout.RUN_STORE) -> None:
     """Create a resumable folder at `out` in full or not at all: `create(folder)` writes a
     temporary sibling, renamed to `out` when complete. A folder holding `kind` (its `marker`
     file) or anything else is refused unless `force`."""

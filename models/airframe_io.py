@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.atomic import write_text
 from hexsitl.errors import AirframeError, AirframeFileError
 from hexsitl.models.genome import GENOME_HIGH, GENOME_LOW, MAX_ARMS, MIN_ARMS
@@ -39,7 +40,7 @@ def resolve_airframe_path(name_or_path) -> Path:
     if candidate.suffix == ".toml" or candidate.exists() or "/" in text:
         if candidate.is_dir():
             hint = (" (a training folder: its body is airframe.toml in it)"
-                    if (candidate / "airframe.toml").is_file() else "")
+                    if (candidate / layout.AIRFRAME).is_file() else "")
             raise AirframeFileError(candidate, None, f"a folder, not an airframe file{hint}")
         if not candidate.is_file():
             raise AirframeFileError(candidate, None, "no such airframe file")

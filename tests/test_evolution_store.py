@@ -65,6 +65,17 @@ def test_round_trip(tmp_path):
         conn.close()
 
 
+def test_every_insert_names_the_columns_of_its_table(tmp_path):
+    from hexsitl.evolution.store import _COLUMNS
+
+    _store(tmp_path).close()
+    conn = sqlite3.connect(tmp_path / "run" / "run.sqlite")
+    for table, columns in _COLUMNS.items():
+        in_schema = tuple(row[1] for row in conn.execute(f"PRAGMA table_info({table})"))
+        assert columns == in_schema, table
+    conn.close()
+
+
 def test_a_reader_sees_committed_data_while_the_writer_holds_a_transaction(tmp_path):
     store = _store(tmp_path)
     with store._transaction() as c:  # the writer is in the middle of a transaction

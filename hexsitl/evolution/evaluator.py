@@ -30,6 +30,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as _toml
 
+from hexsitl import layout
 from hexsitl.errors import ConfigError, HexsitlError, TrainingError
 from hexsitl.evolution.task import Finished, IndividualOutcome, IndividualTask, to_jsonable
 
@@ -122,7 +123,7 @@ def train_and_evaluate(task: IndividualTask) -> IndividualOutcome:
         eval_seconds=float(sum(r.eval_seconds for r in runs)),
         episode_rewards=np.asarray(result.episode_rewards, dtype=float),
         episode_steps=np.asarray(result.episode_steps, dtype=np.int64),
-        model_path=str(out / "model.zip"), normalisation_path=str(out / "normalisation.npz"),
+        model_path=str(out / layout.MODEL), normalisation_path=str(out / layout.NORMALISATION),
         extra=extra)
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.errors import AirframeError, HoverError
 from hexsitl.evolution.config import EvolutionConfig
 from hexsitl.evolution.operators import mutate, tournament
@@ -61,7 +62,6 @@ def hover_check(airframe: Airframe, hover_fn, mode: str) -> tuple[bool, dict]:
 
 
 #: the copy of init around:AIRFRAME's airframe kept in the run folder
-INIT_AIRFRAME = "init.toml"
 
 
 def init_genome(config: EvolutionConfig, run_dir=None) -> np.ndarray | None:
@@ -80,7 +80,7 @@ def init_genome(config: EvolutionConfig, run_dir=None) -> np.ndarray | None:
 
     from hexsitl.errors import ConfigError
 
-    copy = None if run_dir is None else Path(run_dir) / INIT_AIRFRAME
+    copy = None if run_dir is None else Path(run_dir) / layout.INIT_AIRFRAME
     airframe = Airframe.load(copy if copy is not None and copy.is_file() else name)
     if airframe.genome.shape[0] != config.n_arms:
         raise ConfigError(f"init {config.init}: the airframe has {airframe.genome.shape[0]} arms, "
@@ -170,4 +170,4 @@ def individual_id(config: EvolutionConfig, generation: int, slot: int) -> int:
     return config.mu + (generation - 1) * config.lambda_ + slot
 
 
-__all__ = ["Body", "INIT_AIRFRAME", "breed", "draw_initial", "hover_check", "individual_id", "init_genome"]
+__all__ = ["Body", "breed", "draw_initial", "hover_check", "individual_id", "init_genome"]

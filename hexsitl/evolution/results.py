@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.errors import RunStoreError
 from hexsitl.evolution.seeds import Stream, derive_seed
 from hexsitl.evolution.store import RunStore
@@ -166,8 +167,8 @@ def export_best(run_dir, out_dir, *, force: bool = False) -> Path:
         except (shutil.Error, OSError) as exc:
             raise RunStoreError(f"{run_dir}: cannot copy the training folder {source} of individual "
                                 f"{best_id} ({_first_problem(exc)})") from None
-        body.save(tmp / "airframe.toml")
-        (tmp / "evolution.json").write_text(json.dumps(info, indent=2) + "\n")
+        body.save(tmp / layout.AIRFRAME)
+        (tmp / layout.EVOLUTION_ORIGIN).write_text(json.dumps(info, indent=2) + "\n")
     return out_dir
 
 

@@ -28,13 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.backends import make_backend
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, ExecutionConfig
 from hexsitl.evolution.evaluator import SECONDARY, check_plugins, load_plugin
 from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.operators import truncation
-from hexsitl.evolution.population import INIT_AIRFRAME, breed, draw_initial, individual_id, init_genome
+from hexsitl.evolution.population import breed, draw_initial, individual_id, init_genome
 from hexsitl.evolution.records import GenerationRecord
 from hexsitl.evolution.seeds import Stream, derive_seed
 from hexsitl.evolution.store import RunStore, now, store_path
@@ -105,11 +106,11 @@ def start_run(run_dir, config: EvolutionConfig) -> RunStore:
     track = Track.load(config.track)
     baseline = Airframe.load(config.baseline)
     run_dir.mkdir(parents=True, exist_ok=True)
-    track.save(run_dir / "track.toml")
-    baseline.save(run_dir / "baseline.toml")
+    track.save(run_dir / layout.TRACK)
+    baseline.save(run_dir / layout.BASELINE)
     if config.init_airframe is not None:  # the start body travels with the run (resumes elsewhere)
-        Airframe.load(config.init_airframe).save(run_dir / INIT_AIRFRAME)
-    config.save(run_dir / "config.toml")
+        Airframe.load(config.init_airframe).save(run_dir / layout.INIT_AIRFRAME)
+    config.save(run_dir / layout.RUN_CONFIG)
     store = RunStore.create(run_dir, config)
     store.set_meta("inertia_model", STORE_INERTIA_MODELS)
     store.set_meta("baseline", {"name": baseline.name, "propeller": baseline.propeller.name,
@@ -124,7 +125,7 @@ class _Loop:
         self.store, self.cfg, self.execution = store, store.config, execution
         self.on_progress = on_progress or (lambda p: None)
         self.run_dir = store.run_dir
-        self.track_toml = (self.run_dir / "track.toml").read_text(encoding="utf-8")
+        self.track_toml = (self.run_dir / layout.TRACK).read_text(encoding="utf-8")
         self.baseline = store.meta("baseline")
         self._hover = None
         self.phase, self.generation = "initial", 0

@@ -15,14 +15,15 @@ import sqlite3
 import zlib
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.errors import HexsitlError, RunStoreError
 from hexsitl.evolution.config import EvolutionConfig
 from hexsitl.evolution.records import GenerationRecord, IndividualRecord, TrainingRecord
 
-STORE_NAME = "run.sqlite"
 APPLICATION_ID = 0x48585254  # "HXRT"
 SCHEMA_VERSION = 1
 _MAGIC = b"SQLite format 3\x00"
@@ -48,6 +49,24 @@ CREATE TABLE generations (generation INTEGER PRIMARY KEY, population TEXT NOT NU
     diversity REAL NOT NULL, novelty REAL, finished TEXT NOT NULL);
 """
 _TABLES = {"meta", "sessions", "individuals", "trainings", "curves", "generations"}
+#: the columns every INSERT names, in the order of its values
+_COLUMNS = {
+    "meta": ("key", "value"),
+    "individuals": ("id", "generation", "slot", "parent", "genome", "attempts", "mutation", "repair",
+                    "feasible", "hover", "novelty", "created"),
+    "trainings": ("key", "kind", "individual", "replicate", "genome", "seed", "trained", "fitness", "gates",
+                  "lap_time", "max_reward", "crashed", "steps", "out_dir", "model_path", "normalisation_path",
+                  "dynamics", "extra", "train_seconds", "eval_seconds", "seconds", "host", "pid", "finished"),
+    "curves": ("key", "episodes", "rewards", "steps"),
+    "generations": ("generation", "population", "fitness", "best_fitness", "mean_fitness", "diversity",
+                    "novelty", "finished"),
+}
+
+
+def _insert(table: str, verb: str = "INSERT") -> str:
+    """An INSERT statement into `table` that names its columns (`_COLUMNS`), one ? per column."""
+    columns = _COLUMNS[table]
+    return f"{verb} INTO {table} ({', '.join(columns)}) VALUES ({', '.join('?' * len(columns))})"
 
 
 def now() -> str:
@@ -58,7 +77,7 @@ def now() -> str:
 def store_path(run) -> Path:
     """RUN/run.sqlite for a run folder (a path to the .sqlite file itself is accepted too)."""
     p = Path(run)
-    return p if p.suffix == ".sqlite" else p / STORE_NAME
+    return p if p.suffix == ".sqlite" else p / layout.RUN_STORE
 
 
 def _blob(values, dtype: str) -> bytes:
@@ -124,7 +143,7 @@ class RunStore:
             meta = {"format": "hexsitl-run", "schema_version": SCHEMA_VERSION,
                     "hexsitl_version": __version__, "config": config.to_dict(),
                     "created": now(), "status": "created"}
-            conn.executemany("INSERT INTO meta VALUES (?, ?)", [(k, _json(v)) for k, v in meta.items()])
+            conn.executemany(_insert("meta"), [(k, _json(v)) for k, v in meta.items()])
             conn.execute("COMMIT")
         except BaseException:
             conn.close()
@@ -216,7 +235,7 @@ class RunStore:
         self.close()
 
     # ---- low level -----------------------------------------------------------------------
-    def _rows(self, sql: str, args=()) -> list[sqlite3.Row]:
+    def _rows(self, sql: str, args=()) -> list[dict[str, Any]]:
         try:
             cur = self._conn.execute(sql, args)
             names = [d[0] for d in cur.description]
@@ -257,7 +276,7 @@ class RunStore:
 
     def set_meta(self, key: str, value) -> None:
         with self._transaction() as c:
-            c.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, _json(value)))
+            c.execute(_insert("meta", "INSERT OR REPLACE"), (key, _json(value)))
 
     def begin_session(self, execution: dict, host: str, pid: int) -> int:
         with self._transaction() as c:
@@ -283,7 +302,7 @@ class RunStore:
                  _json(b.mutation), _json(list(b.repair_moves)), int(b.feasible), _json(b.hover),
                  novelty, now()) for i, slot, b, novelty in bodies]
         with self._transaction() as c:
-            c.executemany("INSERT INTO individuals VALUES (?,?,?,?,?,?,?,?,?,?,?,?)", rows)
+            c.executemany(_insert("individuals"), rows)
 
     def individuals(self, generation: int | None = None) -> list[IndividualRecord]:
         sql, args = "SELECT * FROM individuals", ()
@@ -310,7 +329,7 @@ class RunStore:
         if finished is None:
             row = common + (0, 0.0) + (None,) * 9 + ("{}",) + (None,) * 5 + (now(),)
             with self._transaction() as c:
-                c.execute(f"INSERT INTO trainings VALUES ({','.join('?' * 24)})", row)
+                c.execute(_insert("trainings"), row)
             return
         o = finished.outcome
         join = lambda p: None if p is None else f"{out_dir}/{p}"  # noqa: E731
@@ -321,8 +340,8 @@ class RunStore:
                         float(o.train_seconds), float(o.eval_seconds), float(finished.seconds),
                         finished.host, finished.pid, now())
         with self._transaction() as c:
-            c.execute(f"INSERT INTO trainings VALUES ({','.join('?' * 24)})", row)
-            c.execute("INSERT INTO curves VALUES (?, ?, ?, ?)",
+            c.execute(_insert("trainings"), row)
+            c.execute(_insert("curves"),
                       (task.key, int(o.episode_rewards.size), _blob(o.episode_rewards, "<f8"),
                        _blob(o.episode_steps, "<i8")))
 
@@ -351,7 +370,7 @@ class RunStore:
     # ---- generations ---------------------------------------------------------------------
     def add_generation(self, rec: GenerationRecord) -> None:
         with self._transaction() as c:
-            c.execute("INSERT INTO generations VALUES (?,?,?,?,?,?,?,?)",
+            c.execute(_insert("generations"),
                       (rec.generation, _json(list(rec.population)), _json(list(rec.fitness)),
                        rec.best_fitness, rec.mean_fitness, rec.diversity, rec.novelty, rec.finished))
 
@@ -364,4 +383,4 @@ class RunStore:
         return out
 
 
-__all__ = ["APPLICATION_ID", "RunStore", "SCHEMA_VERSION", "STORE_NAME", "store_path"]
+__all__ = ["APPLICATION_ID", "RunStore", "SCHEMA_VERSION", "store_path"]

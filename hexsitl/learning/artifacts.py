@@ -9,15 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.errors import FileFormatError, TrainingError
 
-MODEL = "model.zip"
-NORMALISATION = "normalisation.npz"
-CONFIG = "config.toml"
-AIRFRAME = "airframe.toml"
-TRACK = "track.toml"
-EPISODES = "episodes.csv"
-SUMMARY = "summary.json"
+# the training folder's file names (their home is hexsitl.layout)
+MODEL = layout.MODEL
+NORMALISATION = layout.NORMALISATION
+CONFIG = layout.TRAIN_CONFIG
+AIRFRAME = layout.AIRFRAME
+TRACK = layout.TRACK
+EPISODES = layout.EPISODES
+SUMMARY = layout.SUMMARY
 EPISODE_FIELDS = ("step", "return", "length", "gates", "laps", "lap_time", "crash")
 
 
@@ -102,12 +104,12 @@ def check_run_dir(run_dir) -> Path:
                             "--out` wrote, or a .onnx policy file)")
     if not run_dir.is_dir():
         raise TrainingError(f"{run_dir}: no such training folder")
-    if (run_dir / "run.sqlite").is_file():
+    if (run_dir / layout.RUN_STORE).is_file():
         raise TrainingError(f"{run_dir} is an evolution run, not a training folder; take out its best body "
                             f"with `hexsitl runs best {run_dir} --out DIR` and use DIR")
-    if (run_dir / "compare.toml").is_file():
+    if (run_dir / layout.COMPARE_CONFIG).is_file():
         raise TrainingError(f"{run_dir} is a comparison, not a training folder (its report is in "
-                            f"{run_dir / 'report'})")
+                            f"{run_dir / layout.REPORT_DIR})")
     missing = [n for n in (MODEL, CONFIG, AIRFRAME, TRACK) if not (run_dir / n).is_file()]
     if missing:
         raise TrainingError(f"{run_dir}: not a trained policy folder (missing {', '.join(missing)})")

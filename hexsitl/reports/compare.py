@@ -23,13 +23,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from hexsitl import layout
 from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, ExecutionConfig
 from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.seeds import derive_seed
 from hexsitl.evolution.store import RunStore
 from hexsitl.evolution.task import IndividualTask
-from hexsitl.reports.compare_config import CONFIG_NAME, CompareConfig, Design, resolve_design, safe_label
+from hexsitl.reports.compare_config import CompareConfig, Design, resolve_design, safe_label
 
 #: the TrainingRecord.kind of comparison trainings
 COMPARE_KIND = "compare"
@@ -49,7 +50,7 @@ class CompareProgress:
 
 
 def task_dir(out, config: CompareConfig, task: str) -> Path:
-    return Path(out) / "tasks" / config.task_folder(task)
+    return Path(out) / layout.TASKS / config.task_folder(task)
 
 
 def replicate_seed(config: CompareConfig, replicate: int) -> int:
@@ -88,8 +89,8 @@ def _open_task_store(out, config: CompareConfig, task: str) -> RunStore:
         if tmp.exists():
             shutil.rmtree(tmp)
         tmp.mkdir(parents=True)
-        Track.load(task).save(tmp / "track.toml")
-        expected.save(tmp / "config.toml")
+        Track.load(task).save(tmp / layout.TRACK)
+        expected.save(tmp / layout.RUN_CONFIG)
         base = config.baseline_design
         with RunStore.create(tmp, expected) as store:
             store.set_meta("baseline", {"name": base.label, "propeller": base.propeller,
@@ -100,7 +101,7 @@ def _open_task_store(out, config: CompareConfig, task: str) -> RunStore:
     store = RunStore.open(folder, readonly=False, check=True)
     if store.config != expected or store.meta("compare") is None:
         store.close()
-        raise RunStoreError(f"{folder}: not the store of the comparison in {Path(out) / CONFIG_NAME}")
+        raise RunStoreError(f"{folder}: not the store of the comparison in {Path(out) / layout.COMPARE_CONFIG}")
     return store
 
 
@@ -120,11 +121,11 @@ def _lock(out: Path):
 def start_compare(out, config: CompareConfig) -> Path:
     """Create a comparison folder: check everything, write compare.toml and the task stores."""
     out = Path(out)
-    if (out / CONFIG_NAME).exists():
+    if (out / layout.COMPARE_CONFIG).exists():
         raise RunStoreError(f"{out} already holds a comparison; continue it with --resume {out}")
     _preflight(config)
     out.mkdir(parents=True, exist_ok=True)
-    config.save(out / CONFIG_NAME)
+    config.save(out / layout.COMPARE_CONFIG)
     for task in config.tasks:
         _open_task_store(out, config, task).close()
     return out
@@ -140,10 +141,10 @@ def run_compare(out, execution: ExecutionConfig | None = None,
     from hexsitl.evolution.backends import make_backend
 
     out = Path(out)
-    if not (out / CONFIG_NAME).is_file():
-        raise RunStoreError(f"no comparison at {out} (missing {CONFIG_NAME})")
+    if not (out / layout.COMPARE_CONFIG).is_file():
+        raise RunStoreError(f"no comparison at {out} (missing {layout.COMPARE_CONFIG})")
     execution = execution or ExecutionConfig()
-    config = CompareConfig.load(out / CONFIG_NAME)
+    config = CompareConfig.load(out / layout.COMPARE_CONFIG)
     report = on_progress or (lambda p: None)
     lock = _lock(out)
     stores: dict[str, RunStore] = {}
@@ -151,7 +152,7 @@ def run_compare(out, execution: ExecutionConfig | None = None,
         for task in config.tasks:
             stores[task] = _open_task_store(out, config, task)
         todo, owner = [], {}
-        tracks = {t: (task_dir(out, config, t) / "track.toml").read_text(encoding="utf-8") for t in config.tasks}
+        tracks = {t: (task_dir(out, config, t) / layout.TRACK).read_text(encoding="utf-8") for t in config.tasks}
         for r in range(config.repeats):
             for t in config.tasks:
                 known = stores[t].training_keys()

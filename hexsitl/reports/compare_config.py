@@ -10,11 +10,11 @@ from typing import ClassVar
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.configfile import ConfigFile
 from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig
 
-CONFIG_NAME = "compare.toml"
 #: the paper's four tasks
 DEFAULT_TASKS = ("circle", "slalom", "shuttlerun", "figure8")
 _LABEL = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -94,11 +94,11 @@ def resolve_design(spec: str, label: str | None = None) -> Design:
         genome, propeller, best = _best_of_run(path)
         return Design(label or safe_label(path.resolve().name), f"{path.resolve()} (individual {best})",
                       genome, propeller)
-    if path.is_dir() and (path / "airframe.toml").is_file():
-        a = Airframe.load(path / "airframe.toml")
+    if path.is_dir() and (path / layout.AIRFRAME).is_file():
+        a = Airframe.load(path / layout.AIRFRAME)
         return Design(label or safe_label(path.resolve().name), str(path.resolve()), a.genome, a.propeller.name)
     if path.is_dir():
-        raise ConfigError(f"design {spec!r}: a folder without run.sqlite or airframe.toml")
+        raise ConfigError(f"design {spec!r}: a folder without {layout.RUN_STORE} or {layout.AIRFRAME}")
     a = Airframe.load(spec)
     if path.is_file():
         return Design(label or safe_label(path.stem), str(path.resolve()), a.genome, a.propeller.name)
@@ -210,5 +210,5 @@ def build_config(designs, baseline: str = "hexacopter", **fields) -> CompareConf
     return CompareConfig(designs=tuple(resolved), baseline=base.label, **fields)
 
 
-__all__ = ["CONFIG_NAME", "CompareConfig", "DEFAULT_TASKS", "Design", "build_config", "resolve_design",
+__all__ = ["CompareConfig", "DEFAULT_TASKS", "Design", "build_config", "resolve_design",
            "safe_label"]

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hexsitl.reports.compare_config import CONFIG_NAME, CompareConfig
+from hexsitl import layout
+from hexsitl.reports.compare_config import CompareConfig
 from hexsitl.reports.stats import MannWhitney, holm, mann_whitney
 
 #: the per-training metrics compared: name -> (title, unit)
@@ -55,7 +56,7 @@ def load_comparison(out) -> Comparison:
     from hexsitl.reports.compare import COMPARE_KIND, task_dir
 
     out = Path(out)
-    config = CompareConfig.load(out / CONFIG_NAME)
+    config = CompareConfig.load(out / layout.COMPARE_CONFIG)
     base = config.designs[[d.label for d in config.designs].index(config.baseline)]
     labels = (base.label,) + tuple(d.label for d in config.designs if d.label != base.label)
     k = config.repeats

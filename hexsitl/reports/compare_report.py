@@ -6,17 +6,13 @@ import csv
 import json
 from pathlib import Path
 
+from hexsitl import layout
 from hexsitl.atomic import output_folder
 from hexsitl.evolution.task import to_jsonable
 from hexsitl.reports import figures as F
-from hexsitl.reports.compare_config import CONFIG_NAME
 from hexsitl.reports.compare_data import METRICS, comparison_table, load_comparison, radar_values
 from hexsitl.reports.html import Image, Page, Pre, Table, Text, write_page
-from hexsitl.reports.report import HTML_NAME, ReportFiles
-
-REPORT_DIR = "report"
-TABLE_CSV = "comparison.csv"
-TABLE_JSON = "comparison.json"
+from hexsitl.reports.report import ReportFiles
 
 _HEADER = ("task", "design", "n", "median", "baseline median", "max", "baseline max", "lap time [s]",
            "baseline lap time [s]", "max reward (median)", "baseline max reward (median)", "U", "effect",
@@ -50,12 +46,12 @@ def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float =
     """
     out = Path(out)
     comp = load_comparison(out)
-    folder = Path(report_dir) if report_dir is not None else out / REPORT_DIR
+    folder = Path(report_dir) if report_dir is not None else out / layout.REPORT_DIR
     rows = comparison_table(comp, alpha)
     # OUT/report is the comparison's own, replaced whole; another folder must be new or empty
     with output_folder(folder, force=report_dir is None) as tmp:
         names = _write(out, comp, rows, tmp, dpi, alpha)
-    return ReportFiles(folder / HTML_NAME, tuple(folder / n for n in names), folder / TABLE_JSON)
+    return ReportFiles(folder / layout.REPORT_HTML, tuple(folder / n for n in names), folder / layout.COMPARE_JSON)
 
 
 def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str]:
@@ -77,7 +73,7 @@ def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str
                f"{title} of every training, per task and design (boxes: quartiles; dots: trainings"
                + ("; only trainings that completed a lap)." if metric == "lap_time" else ")."))
 
-    with open(tmp / TABLE_CSV, "w", newline="") as fh:
+    with open(tmp / layout.COMPARE_CSV, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(_HEADER)
         w.writerows(["" if v is None else v for v in _cells(r)] for r in rows)
@@ -85,7 +81,7 @@ def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str
             "training_seconds": comp.seconds, "alpha": alpha, "rows": [r.to_dict() for r in rows],
             "samples": {m: {t: {d: v.tolist() for d, v in per.items()} for t, per in tasks.items()}
                         for m, tasks in comp.samples.items()}}
-    (tmp / TABLE_JSON).write_text(json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n")
+    (tmp / layout.COMPARE_JSON).write_text(json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n")
 
     page = Page("hexsitl cross-task comparison")
     page.intro += [
@@ -103,8 +99,9 @@ def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str
     page.section("Distributions").add(*images[2:])
     page.section(f"Each design against {cfg.baseline}").add(Table(_HEADER, tuple(_cells(r) for r in rows),
                                                                   text_columns=(0, 1, 15)))
-    page.section("Configuration").add(Text(f"{out / CONFIG_NAME} (design genomes left out here)"), Pre(_toml(cfg)))
-    write_page(page, tmp / HTML_NAME)
+    page.section("Configuration").add(Text(f"{out / layout.COMPARE_CONFIG} (design genomes left out here)"),
+                                      Pre(_toml(cfg)))
+    write_page(page, tmp / layout.REPORT_HTML)
     return names
 
 
@@ -116,4 +113,4 @@ def _toml(cfg) -> str:
     return tomli_w.dumps(d)
 
 
-__all__ = ["REPORT_DIR", "TABLE_CSV", "TABLE_JSON", "write_compare_report"]
+__all__ = ["write_compare_report"]

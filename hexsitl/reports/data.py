@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.errors import RunStoreError
 from hexsitl.evolution.config import EvolutionConfig
 from hexsitl.evolution.records import GenerationRecord, IndividualRecord, TrainingRecord
@@ -93,9 +94,10 @@ def load_runs(run_dirs) -> list[RunData]:
     if len(set(paths)) != len(paths):
         raise RunStoreError("the same run is given twice")
     for p in paths:
-        if (p / "compare.toml").is_file():
+        if (p / layout.COMPARE_CONFIG).is_file():
+            report = p / layout.REPORT_DIR / layout.REPORT_HTML
             raise RunStoreError(f"{p} is a comparison, not an evolution run; its report is "
-                                f"{p / 'report' / 'index.html'} (rewrite it with: hexsitl compare --resume {p})")
+                                f"{report} (rewrite it with: hexsitl compare --resume {p})")
     names = [p.name for p in paths]
     names = [f"{p.parent.name}/{p.name}" if names.count(p.name) > 1 else p.name for p in paths]
     return [load_run(p, n) for p, n in zip(paths, names)]

@@ -15,14 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import layout
 from hexsitl.evolution.task import to_jsonable
 from hexsitl.reports import curves as C
 from hexsitl.reports import data as D
 from hexsitl.reports import figures as F
 from hexsitl.reports.html import Image, Page, Pre, Table, Text, write_page
-
-HTML_NAME = "index.html"
-DATA_NAME = "report.json"
 
 
 @dataclass(frozen=True)
@@ -111,7 +109,7 @@ def _verdict_section(page, runs, out: Path, dpi: int, written: list, blob: dict)
                    "p (Holm)"), tuple(table), text_columns=(0, 1, 8)))
     png = _figure(F.box_figure([v.run for v in rows], V.samples(rows),
                                _verdict_title(rows), "gates in 12 s"),
-                  out / "verdicts.png", dpi, written)
+                  out / layout.VERDICTS_FIGURE, dpi, written)
     sec.add(Image(png, "Gates of the fresh-seed retrainings (every training a dot).", "verdicts"))
 
 
@@ -211,10 +209,10 @@ def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None
     conf = page.section("Configurations")
     for run in runs:
         conf.add(Text(f"{run.name} ({run.path / 'config.toml'})"), Pre(run.config.to_toml()))
-    html_path = write_page(page, out / HTML_NAME)
-    data_path = out / DATA_NAME
+    html_path = write_page(page, out / layout.REPORT_HTML)
+    data_path = out / layout.REPORT_DATA
     data_path.write_text(json.dumps(to_jsonable(blob), indent=2, allow_nan=False) + "\n")
     return ReportFiles(html_path, tuple(written), data_path)
 
 
-__all__ = ["DATA_NAME", "HTML_NAME", "ReportFiles", "slug", "write_report"]
+__all__ = ["ReportFiles", "slug", "write_report"]
