@@ -237,7 +237,6 @@ def test_kill_9_then_resume_gives_the_uninterrupted_result(tmp_path, finished):
 
 # ---- the real trainer at a tiny budget -------------------------------------------------------------
 def test_real_tiny_budget_comparison(tmp_path):
-    pytest.importorskip("hexsitl.learning")
     out = tmp_path / "real"
     result = CliRunner().invoke(cli, [
         "compare", "--designs", "tilted", "--tasks", "circle", "--repeats", "1", "--steps", "4096",

@@ -13,6 +13,7 @@ import re
 import numpy as np
 import pytest
 
+from hexsitl import cbuild
 from hexsitl.env import core as numpy_core
 from hexsitl.env import cstruct
 from hexsitl.env.config import CrashReason, EnvConfig
@@ -20,7 +21,10 @@ from hexsitl.errors import SimulationError
 from hexsitl.models.airframe import Airframe
 from hexsitl.tracks import Track
 
-ccore = pytest.importorskip("hexsitl.env.ccore", reason="needs a C compiler")
+if cbuild.find_compiler() is None:  # the compiled core is built at import
+    pytest.skip(f"the compiled env core needs a C compiler ({cbuild.no_compiler_reason()})", allow_module_level=True)
+
+from hexsitl.env import ccore  # noqa: E402
 
 
 @pytest.fixture(scope="module")

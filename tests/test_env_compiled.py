@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from hexsitl import cbuild
 from hexsitl.env.config import CrashReason, EnvConfig, StartConfig
 from hexsitl.env.core import NumpyRaceCore
 from hexsitl.errors import ConfigError, SimulationError
@@ -22,7 +23,11 @@ from hexsitl.models.genome import random_genome
 from hexsitl.models.hover import hover
 from hexsitl.tracks import Track
 
-ccore = pytest.importorskip("hexsitl.env.ccore", reason="needs a C compiler")
+if cbuild.find_compiler() is None:  # the compiled core is built at import
+    pytest.skip(f"the compiled env core needs a C compiler ({cbuild.no_compiler_reason()})", allow_module_level=True)
+
+from hexsitl.env import ccore  # noqa: E402
+
 CompiledRaceCore = ccore.CompiledRaceCore
 
 EULER_ATOL = 1e-14  # realistic obs columns 6-8 (rad): a few ulp of pi, asin/atan2 implementations

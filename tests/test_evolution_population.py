@@ -17,7 +17,6 @@ H = 0.127
 
 @pytest.fixture(scope="module")
 def real_hover():
-    pytest.importorskip("hexsitl.models.hover")
     return load_plugin(EvolutionConfig().hover_test)
 
 

@@ -1,7 +1,6 @@
 """End-to-end evolution with the REAL trainer (hexsitl.learning) and hover test, at a tiny budget.
 
-Skipped when hexsitl.learning or hexsitl.models.hover is missing. The chain checked here is
-the one users take: evolve -> runs best -> evaluate the exported training folder.
+The chain checked here is the one users take: evolve -> runs best -> evaluate the exported training folder.
 """
 
 from __future__ import annotations
@@ -12,10 +11,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from hexsitl import learning
 from hexsitl.cli.main import cli
-
-learning = pytest.importorskip("hexsitl.learning")
-pytest.importorskip("hexsitl.models.hover")
 
 # one PPO rollout of 32 envs x 64 steps per training; 2 + 1 offspring + 1 baseline + 2 fresh
 TINY_REAL = ["--track", "circle", "--mu", "2", "--lambda", "1", "--generations", "1", "--steps", "2048",

@@ -35,14 +35,25 @@ def _check_repaired(genome, fixed):
     assert np.all((out[:, 1:3] >= -math.pi) & (out[:, 1:3] < math.pi))
 
 
-@settings(max_examples=150, deadline=None)
-@given(genomes)
-def test_repair_leaves_no_overlapping_boxes(genome):
-    fixed = repair(genome, H)
-    if fixed is not None:
+def test_repair_leaves_no_overlapping_boxes():
+    outcomes = []  # True per genome repaired, False per genome given up on
+
+    @settings(max_examples=150, deadline=None, database=None)
+    @given(genomes)
+    def check(genome):
+        fixed = repair(genome, H)
+        outcomes.append(fixed is not None)
+        if fixed is None:
+            assert not is_valid(np.array(genome, dtype=float), H)  # a valid genome is never given up on
+            return
         _check_repaired(genome, fixed)
         again = repair(genome, H)  # deterministic
         assert np.array_equal(again.genome, fixed.genome) and again.moves == fixed.moves
+
+    check()
+    # hypothesis favours extreme genomes (every arm at one place), so fewer repair than random ones
+    assert len(outcomes) >= 100 and sum(outcomes) >= 0.8 * len(outcomes), \
+        f"{sum(outcomes)} of {len(outcomes)} genomes repaired"
 
 
 @pytest.mark.parametrize("n_arms", [3, 4, 6, 8])

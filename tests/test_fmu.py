@@ -183,7 +183,7 @@ def test_cs_matches_simulator_over_5s(fmus, physics):
     """Commands random around hover: uniformly random ones tumble the paper body through pitch
     +-90 deg, where its Euler-angle kinematics amplify 1e-16 differences in rounding (the compiled
     simulator's C is not the CasADi virtual machine's) beyond 1e-6."""
-    simulator = pytest.importorskip("hexsitl.simulator")
+    from hexsitl import simulator
     from hexsitl.models.hover import hover
 
     result, body, config = fmus[physics]

@@ -200,10 +200,12 @@ def test_maximum_force_matches_an_independent_lp():
 
 
 def test_margins_match_an_independent_lp():
+    checked = 0
     for seed in range(60):
         a = random_feasible(seed)
         if a is None:
             continue
+        checked += 1
         r = hover(a)
         Bf, Bm = a.allocation[:3], a.allocation[3:]
         for k, name in enumerate(("roll", "pitch", "yaw")):
@@ -213,6 +215,7 @@ def test_margins_match_an_independent_lp():
             best = [-linprog(-s * Bm[k], A_eq=A, b_eq=b, bounds=[(0, 1)] * 6, method="highs").fun
                     for s in (1, -1)]
             assert r.margin[name] == pytest.approx(max(0.0, min(best)), abs=1e-7)
+    assert checked >= 20, f"only {checked} of 60 random bodies hover: too few to check the margins on"
 
 
 def test_level_feasibility_matches_an_independent_lp():
@@ -289,6 +292,7 @@ def test_the_solver_is_built_once_per_rotor_count_and_reused():
     # count, built on first use and reused for every body after it (speed: benchmarks/bench_hover.py).
     hexa_bodies = [Airframe.load("hexacopter"), Airframe.load("tilted")]
     hexa_bodies += [a for a in (random_feasible(s) for s in range(40)) if a is not None][:3]
+    assert len(hexa_bodies) == 5  # three random feasible bodies among the 40 seeds
     quad = Airframe.load("quadcopter")
     first = {id(a): hover(a) for a in hexa_bodies + [quad]}
     hover_module._solver.cache_clear()

@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from hexsitl.cli.main import cli, main
-from hexsitl.errors import TrainingError
+from hexsitl.errors import OutputError, TrainingError
 from hexsitl.learning import EvalResult, TrainConfig, evaluate, train
 from hexsitl.learning import artifacts as art
 from hexsitl.models.airframe import Airframe
@@ -233,6 +233,20 @@ def test_a_warm_start_from_a_body_with_another_rotor_count_is_refused(run_a, tmp
         train("quadcopter", "circle", TINY, tmp_path / "quad", init_from=run_a.out_dir)
     with pytest.raises(TrainingError, match="no such training folder"):
         train("hexacopter", "circle", TINY, tmp_path / "x", init_from=tmp_path / "missing")
+
+
+def test_train_refuses_a_folder_that_holds_something_and_replaces_it_only_when_forced(run_a, tmp_path):
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="exists and is not empty"):
+        train("hexacopter", "circle", TINY, kept)
+    assert [p.name for p in kept.iterdir()] == ["notes.txt"] and (kept / "notes.txt").read_text() == "mine"
+    with pytest.raises(OutputError, match="would replace the input"):  # its own warm-start source
+        train("hexacopter", "circle", TINY, run_a.out_dir, init_from=run_a.out_dir, force=True)
+    assert (run_a.out_dir / art.MODEL).is_file()
+    res = train("hexacopter", "circle", TINY, kept, force=True)
+    assert sorted(p.name for p in kept.iterdir()) == sorted(ARTEFACTS) and res.out_dir == kept
 
 
 def test_a_warm_start_with_keep_best_also_scores_the_policy_it_started_from(run_a, tmp_path):

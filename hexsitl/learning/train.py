@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import time
 from dataclasses import dataclass
@@ -11,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl.atomic import check_folder_target
 from hexsitl.cpu import resolve_threads
 from hexsitl.env.config import EnvConfig, StartConfig
 from hexsitl.learning import artifacts as art
@@ -145,18 +145,20 @@ def warm_start(model, venv, source) -> dict:
 
 
 def train(airframe, track, config: TrainConfig, out_dir, progress=None, callbacks=(),
-          init_from=None) -> TrainResult:
+          init_from=None, force: bool = False) -> TrainResult:
     """Train PPO for `airframe` on `track` (from scratch, or warm from `init_from`); write `out_dir`.
 
     Args:
         airframe: Airframe or bundled name/path. track: Track or bundled name/path.
         config: the budget (steps or minutes), seed, threads and PPO settings.
-        out_dir: folder to (re)create with model.zip, normalisation.npz, config.toml,
-            airframe.toml, track.toml, episodes.csv, summary.json.
+        out_dir: folder to create (or an empty one) with model.zip, normalisation.npz,
+            config.toml, airframe.toml, track.toml, episodes.csv, summary.json. A folder that
+            holds something is refused with OutputError, as `hexsitl train --out` refuses it.
         progress: optional callable(steps_done, steps_total | None, mean_gates, mean_return).
         callbacks: extra SB3 callbacks (e.g. benchmarks evaluating checkpoints).
         init_from: a trained policy folder to start from (its weights and normalisation, see
             `warm_start`; evolution's inheritance); None trains from scratch.
+        force: replace what `out_dir` holds (it is removed before training starts).
     The step budget is rounded up to whole rollouts (n_envs * n_steps). With the same seed,
     thread count, machine and step budget the result is identical; `threads = "auto"` picks the
     count from the cores free at the start (config.toml records the count used).
@@ -171,10 +173,10 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     airframe, track = resolve_inputs(airframe, track)
     if init_from is not None:
         art.check_run_dir(init_from)  # before anything is written
-    out_dir = Path(out_dir)
-    if out_dir.exists():
+    out_dir = check_folder_target(out_dir, force=force, protect=() if init_from is None else (init_from,))
+    if force and out_dir.exists():
         shutil.rmtree(out_dir)
-    out_dir.mkdir(parents=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
     threads = resolve_threads(config.threads)
     config = config.replace(threads=threads)  # saved as run: a rerun of config.toml repeats it
     previous_threads = torch.get_num_threads()
@@ -233,8 +235,3 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
                        np.array([e["return"] for e in eps]), np.array([e["step"] for e in eps], dtype=np.int64),
                        np.array([e["gates"] for e in eps], dtype=np.int64), kept, threads)
 
-
-def rollout_budget(config: TrainConfig) -> int:
-    """Env steps actually taken for a step budget (whole rollouts)."""
-    per = config.n_envs * config.n_steps
-    return per * math.ceil((config.steps or 0) / per)
