@@ -35,9 +35,9 @@ def main(argv=None):
     import torch
 
     from hexsitl.exporters.onnx_export import export_onnx
-    from hexsitl.exporters.onnx_policy import OnnxPolicy
     from hexsitl.learning import TrainConfig, train
-    from hexsitl.learning.policy import SB3Policy
+    from hexsitl.learning.evaluate import trained_policy
+    from hexsitl.policy.onnx import OnnxPolicy
 
     torch.set_num_threads(1)
     tmp = tempfile.TemporaryDirectory()
@@ -47,7 +47,7 @@ def main(argv=None):
         train("hexacopter", "circle", TrainConfig(steps=2048, n_envs=32, n_steps=64, batch_size=512, n_epochs=1,
                                                  physics="paper"), run)
     onnx_pol = OnnxPolicy(export_onnx(run, f"{tmp.name}/p.onnx"))
-    sb3_pol = SB3Policy(run)
+    sb3_pol = trained_policy(run)
     rng = np.random.default_rng(0)
     rows = []
     for batch in (1, 64, 1024, 16384):

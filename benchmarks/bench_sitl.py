@@ -19,14 +19,14 @@ sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
 
 
 def bench_inference(policy, n=3000) -> dict:
-    from hexsitl.sitl.pilot import OnnxPilot
+    from hexsitl.sitl.policy_pilot import OnnxPilot
     from hexsitl.tracks import load_track
 
     pilot = OnnxPilot(policy)
-    track = pilot.info.track or load_track("circle")
+    track = pilot.contract.track or load_track("circle")
     from hexsitl.models.dynamics import initial_state
 
-    x = initial_state(pilot.info.config.physics, pilot.n)
+    x = initial_state(pilot.contract.physics.physics, pilot.n)
     x[2] = -2.0
     for _ in range(100):
         pilot.act(x, track, 0)

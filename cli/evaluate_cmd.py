@@ -37,7 +37,7 @@ def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
         if trk is None:
             p = Path(policy)
             if p.suffix == ".onnx":
-                from hexsitl.exporters.onnx_policy import OnnxPolicy
+                from hexsitl.policy.onnx import OnnxPolicy
 
                 trk = OnnxPolicy(p).track
             else:

@@ -53,10 +53,10 @@ def track_items(policy, home=HOME):
     yaw = the direction each gate is flown through: a mission the policy flies itself."""
     from mavsdk.asyncio.plugins.mission import MissionItem
 
+    from hexsitl.policy.onnx import read_metadata
     from hexsitl.sitl.geo import Home
-    from hexsitl.sitl.pilot import read_policy_info
 
-    track = read_policy_info(policy).track
+    track = read_metadata(policy, "sitl").track
     h = Home(*home)
     items = []
     for g in track.gates:

@@ -38,11 +38,19 @@ from pathlib import Path
 
 import numpy as np
 
+from hexsitl import __version__
+from hexsitl.env.config import EnvConfig, StartConfig
+from hexsitl.env.starts import start_states
 from hexsitl.errors import ConfigError, ExportError, FileFormatError, require
 from hexsitl.exporters import mjcf_frames as frames
+from hexsitl.learning import artifacts as art
 from hexsitl.models.airframe import GRAVITY, Airframe
-from hexsitl.models.dynamics import Physics, PhysicsConfig, body_inertia
+from hexsitl.models.dynamics import Physics, PhysicsConfig, body_inertia, initial_state, state_size
+from hexsitl.models.hover import hover
 from hexsitl.models.massmodel import CORE_SIZE
+from hexsitl.policy.onnx import read_metadata
+from hexsitl.tomlio import read_toml
+from hexsitl.tracks import Track
 
 #: what the MJCF cannot express of realistic physics (also written into the file's header)
 LIMITATIONS = (
@@ -88,8 +96,6 @@ class MjcfConfig:
             raise ConfigError(f"physics must be a PhysicsConfig or 'paper'/'realistic', got "
                               f"{type(self.physics).__name__}")
         if self.track is not None:
-            from hexsitl.tracks import Track
-
             if not isinstance(self.track, Track):
                 object.__setattr__(self, "track", Track.load(self.track))
 
@@ -163,10 +169,6 @@ def drag_coefficients(airframe: Airframe, physics: PhysicsConfig, hover_result) 
 
 def start_state(airframe: Airframe, physics: PhysicsConfig, track, hover_result) -> np.ndarray:
     """hexsitl's state (nx,) at the start of `hexsitl evaluate` on `track` (its env start rule)."""
-    from hexsitl.env.config import EnvConfig, StartConfig
-    from hexsitl.env.starts import start_states
-    from hexsitl.models.dynamics import state_size
-
     env = EnvConfig(physics=physics, start=StartConfig(enabled=False))
     if hover_result.feasible:
         quat = np.asarray(hover_result.attitude, float)
@@ -181,8 +183,6 @@ def start_state(airframe: Airframe, physics: PhysicsConfig, track, hover_result)
 def hover_state(airframe: Airframe, physics: PhysicsConfig, hover_result) -> np.ndarray:
     """hexsitl's state (nx,) hovering `HOVER_HEIGHT` above the origin: hover attitude (yaw 0),
     rotors at the hover speed, at rest."""
-    from hexsitl.models.dynamics import initial_state
-
     x = initial_state(physics.physics, airframe.n_rotors)
     x[2] = -HOVER_HEIGHT
     if physics.physics is Physics.PAPER:
@@ -209,8 +209,6 @@ def _sub(parent, tag, **attrs):
 
 
 def _header(airframe, config, hover_result, drag) -> str:
-    from hexsitl import __version__
-
     phys = config.physics
     lines = [
         f"hexsitl {__version__} MJCF export of body '{airframe.name}': {airframe.n_rotors} rotors, "
@@ -324,8 +322,6 @@ def mjcf_text(airframe: Airframe, config: MjcfConfig = MjcfConfig(), hover_resul
     hover_result: a precomputed free-attitude HoverResult (computed when None).
     """
     if hover_result is None:
-        from hexsitl.models.hover import hover
-
         hover_result = hover(airframe, mode="free")
     phys = config.physics
     realistic = phys.physics is Physics.REALISTIC
@@ -412,8 +408,6 @@ def export_mjcf(airframe: Airframe, path, config: MjcfConfig = MjcfConfig(), *,
         ExportError: an unwritable path.
     """
     if hover_result is None:
-        from hexsitl.models.hover import hover
-
         hover_result = hover(airframe, mode="free")
     warnings = ()
     if not hover_result.feasible:
@@ -490,17 +484,12 @@ def body_source(model):
     metadata's body and physics)."""
     path = Path(str(model))
     if path.suffix == ".onnx":
-        from hexsitl.sitl.pilot import read_policy_info
-
-        info = read_policy_info(path)
-        if info.airframe is None:
+        meta = read_metadata(path)
+        if meta.airframe is None:
             raise FileFormatError(path, "metadata hexsitl.airframe", "the policy does not say its body")
-        return info.airframe, info.config
+        return meta.airframe, meta.physics
     if path.is_dir():
-        from hexsitl.tomlio import read_toml
-
-        # the training folder's file names (hexsitl.learning.artifacts; not imported: it loads torch)
-        body_file, config_file = path / "airframe.toml", path / "config.toml"
+        body_file, config_file = path / art.AIRFRAME, path / art.CONFIG
         if not body_file.is_file():
             raise ExportError(f"{path}: not a training folder (no airframe.toml)")
         airframe = Airframe.load(body_file)

@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from hexsitl.models.dynamics import Physics
+from hexsitl.observation import quat_to_euler
+
 #: the rotation (180 deg about x) taking NED to NWU and FRD to FLU; it is its own inverse
 FRAME = np.diag([1.0, -1.0, -1.0])
 
@@ -71,8 +74,6 @@ def to_mujoco(state, physics, omega_max: float):
     The paper state's Euler angles become a quaternion; act is empty for paper physics (no
     rotor state), else (omega / omega_max)^2 of the rotor speeds.
     """
-    from hexsitl.models.dynamics import Physics
-
     x = np.asarray(state, dtype=float)
     if Physics.parse(physics) is Physics.PAPER:
         q, rates, act = euler_to_quat(x[6:9]), x[9:12], np.zeros(0)
@@ -90,9 +91,6 @@ def from_mujoco(qpos, qvel, act, physics, omega_max: float) -> np.ndarray:
     (hexsitl.observation.quat_to_euler). realistic: (x, y, z, vx, vy, vz, qw, qx, qy, qz, p, q,
     r, omega_1..n) with omega = omega_max sqrt(act) (act clipped at 0).
     """
-    from hexsitl.models.dynamics import Physics
-    from hexsitl.observation import quat_to_euler
-
     qpos, qvel = np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float)
     q = quaternion(qpos[3:7])
     q = q / np.linalg.norm(q)

@@ -3,7 +3,7 @@
 The graph folds in the observation normalisation and the action mapping (hexsitl.actions):
   z = clip((obs - mean) / sqrt(var + eps), -clip, clip) (float64); h = relu(W h + b) per hidden layer;
   a = W_out h + b_out; motor_commands = clip((a + OFFSET) * SCALE, 0, 1) = clip((a + 1) / 2, 0, 1).
-Names, shapes and metadata follow hexsitl.policy_contract.
+Names, shapes and metadata follow hexsitl.policy.contract.
 Built with onnx.helper from the SB3 weights, so exporting needs neither torch.onnx nor onnxscript.
 """
 
@@ -16,8 +16,14 @@ import numpy as np
 
 from hexsitl import __version__, actions
 from hexsitl.errors import ExportError, require
+from hexsitl.learning import artifacts as art
+from hexsitl.learning.config import TrainConfig
+from hexsitl.learning.evaluate import trained_policy
+from hexsitl.learning.train import env_config_for
+from hexsitl.models.airframe import Airframe
 from hexsitl.observation import OBS_SIZE
-from hexsitl.policy_contract import INPUT_NAME, OUTPUT_NAME, PolicyMetadata
+from hexsitl.policy.contract import INPUT_NAME, OUTPUT_NAME, PolicyMetadata
+from hexsitl.tracks import Track
 
 DEFAULT_OPSET = 17
 
@@ -47,9 +53,7 @@ class MlpWeights:
 
 def weights_from_run(run_dir) -> MlpWeights:
     """Read the deterministic policy MLP and normalisation of a training folder."""
-    from hexsitl.learning.policy import SB3Policy
-
-    pol = SB3Policy(run_dir)
+    pol = trained_policy(run_dir)
     sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in pol.model.policy.state_dict().items()}
     hidden = sorted({int(k.split(".")[2]) for k in sd
                      if k.startswith("mlp_extractor.policy_net.") and k.endswith(".weight")})
@@ -105,12 +109,6 @@ def build_graph(weights: MlpWeights, opset: int = DEFAULT_OPSET):
 
 def policy_metadata(run_dir) -> PolicyMetadata:
     """The contract metadata of a training folder: its body, track, training and full physics."""
-    from hexsitl.learning import artifacts as art
-    from hexsitl.learning.config import TrainConfig
-    from hexsitl.learning.train import env_config_for
-    from hexsitl.models.airframe import Airframe
-    from hexsitl.tracks import Track
-
     run_dir = Path(run_dir)
     config = TrainConfig.load(run_dir / art.CONFIG)
     airframe = Airframe.load(run_dir / art.AIRFRAME, allow_collisions=True)
@@ -122,15 +120,8 @@ def policy_metadata(run_dir) -> PolicyMetadata:
                                     "config": config.to_dict()})
 
 
-def metadata_for(run_dir) -> dict:
-    """The hexsitl.* metadata of a training folder (key -> string, hexsitl.policy_contract)."""
-    return policy_metadata(run_dir).to_props()
-
-
 def export_onnx(run_dir, out_path, opset: int = DEFAULT_OPSET) -> Path:
     """Write the ONNX controller of training folder `run_dir` to `out_path`; returns the path."""
-    from hexsitl.learning import artifacts as art
-
     run_dir = art.check_run_dir(run_dir)
     if opset < 13:
         raise ExportError(f"opset {opset} is too old: hexsitl needs opset >= 13 (Clip with inputs)")

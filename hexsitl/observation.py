@@ -21,7 +21,7 @@ OBS_NAMES = ("dx", "dy", "dz", "vx", "vy", "vz", "roll", "pitch", "dyaw", "p", "
 OBS_UNITS = ("m",) * 3 + ("m/s",) * 3 + ("rad",) * 3 + ("rad/s",) * 3 + ("m",) * 3 + ("rad",)
 OBS_FRAMES = ("NED world; positions and velocities rotated by -target_gate_yaw about z (z untouched); "
               "angles ZYX Euler; rates body FRD")
-#: names this layout in exported policies (hexsitl.policy_contract): change it whenever an
+#: names this layout in exported policies (hexsitl.policy.contract): change it whenever an
 #: entry's meaning, order, unit or frame changes, so that readers refuse policies of the old one
 OBS_LAYOUT = "hexsitl-gate-race-16/1"
 

@@ -15,17 +15,17 @@ ort = pytest.importorskip("onnxruntime")
 
 from hexsitl.errors import FileFormatError, TrainingError  # noqa: E402
 from hexsitl.exporters.onnx_export import export_onnx  # noqa: E402
-from hexsitl.exporters.onnx_policy import OnnxPolicy  # noqa: E402
 from hexsitl.learning import evaluate  # noqa: E402
-from hexsitl.learning.policy import SB3Policy  # noqa: E402
+from hexsitl.learning.evaluate import trained_policy  # noqa: E402
 from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
 from hexsitl.observation import (  # noqa: E402
     OBS_LAYOUT,
     OBS_NAMES,
     observe,  # noqa: E402
 )
+from hexsitl.policy.onnx import OnnxPolicy, read_metadata  # noqa: E402
 
-# the contract's keys, spelled out here so that a change of one in hexsitl.policy_contract fails
+# the contract's keys, spelled out here so that a change of one in hexsitl.policy.contract fails
 KEYS = ("hexsitl.version", "hexsitl.airframe", "hexsitl.observation", "hexsitl.action",
         "hexsitl.control_rate_hz", "hexsitl.physics", "hexsitl.track", "hexsitl.training")
 
@@ -64,13 +64,13 @@ def test_graph_is_valid_with_dynamic_batch_and_metadata(exported, tiny_run):
 
 def test_readers_see_what_the_exporter_wrote(exported, tiny_run):
     from hexsitl.exporters.onnx_export import policy_metadata
-    from hexsitl.sitl.pilot import read_policy_info
 
     written = policy_metadata(tiny_run)
-    pol, info = OnnxPolicy(exported), read_policy_info(exported)
+    pol, info = OnnxPolicy(exported), read_metadata(exported)
     assert pol.contract == written
     assert pol.physics == "paper" and pol.physics_config == PhysicsConfig("paper") and pol.control_rate_hz == 100.0
-    assert (info.config, info.control_rate_hz, info.n_outputs) == (PhysicsConfig("paper"), 100.0, 6)
+    assert info == written
+    assert (info.physics, info.control_rate_hz, info.n_rotors) == (PhysicsConfig("paper"), 100.0, 6)
     assert info.airframe.same_body(written.airframe) and info.track.name == "circle"
 
 
@@ -78,7 +78,7 @@ def test_parity_with_sb3_over_10000_random_observations(exported, tiny_run):
     rng = np.random.default_rng(0)
     obs = rng.normal(0.0, 3.0, (10_000, 16)).astype(np.float32)
     onnx_u = OnnxPolicy(exported)(obs)
-    sb3_u = SB3Policy(tiny_run)(obs.astype(np.float64))
+    sb3_u = trained_policy(tiny_run)(obs.astype(np.float64))
     assert onnx_u.shape == (10_000, 6)
     assert np.all((onnx_u >= 0) & (onnx_u <= 1))
     assert np.max(np.abs(onnx_u - sb3_u)) < 1e-5

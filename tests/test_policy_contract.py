@@ -1,4 +1,4 @@
-"""The ONNX policy contract (hexsitl.policy_contract): round trip, old files, and what readers refuse.
+"""The ONNX policy contract (hexsitl.policy.contract): round trip, old files, and what readers refuse.
 
 The readers' half runs on the SITL fixture policy (tests/fixtures/sitl_policy.onnx, written
 before the contract: physics by name, no observation or action entry) and on copies of it
@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from hexsitl import policy_contract as pc
 from hexsitl.errors import FileFormatError
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.observation import OBS_NAMES
-from hexsitl.policy_contract import PolicyMetadata
+from hexsitl.policy import contract as pc
+from hexsitl.policy.contract import PolicyMetadata
 from hexsitl.tracks import load_track
 
 FIXTURE = Path(__file__).parent / "fixtures" / "sitl_policy.onnx"
@@ -150,11 +150,14 @@ needs_onnx = pytest.mark.skipif(find_spec("onnx") is None or find_spec("onnxrunt
                                 reason="needs onnx and onnxruntime")
 
 
-def readers():
-    from hexsitl.exporters.onnx_policy import OnnxPolicy
-    from hexsitl.sitl.pilot import read_policy_info
+READERS = ["OnnxPolicy", "read_metadata", "OnnxPilot"]
 
-    return {"OnnxPolicy": OnnxPolicy, "read_policy_info": read_policy_info}
+
+def readers():
+    from hexsitl.policy.onnx import OnnxPolicy, read_metadata  # lazy: the module needs onnx to be useful
+    from hexsitl.sitl.policy_pilot import OnnxPilot
+
+    return {"OnnxPolicy": OnnxPolicy, "read_metadata": read_metadata, "OnnxPilot": OnnxPilot}
 
 
 def with_meta(tmp_path, **entries) -> Path:
@@ -173,17 +176,16 @@ def with_meta(tmp_path, **entries) -> Path:
 
 
 @needs_onnx
-@pytest.mark.parametrize("reader", ["OnnxPolicy", "read_policy_info"])
-def test_both_readers_load_the_old_fixture(reader):
+@pytest.mark.parametrize("reader", READERS)
+def test_every_reader_loads_the_old_fixture(reader):
     got = readers()[reader](FIXTURE)
-    meta = got.contract if reader == "OnnxPolicy" else got
-    physics = meta.physics if reader == "OnnxPolicy" else meta.config
-    assert physics == PhysicsConfig("realistic", dt=0.01)
+    meta = got if reader == "read_metadata" else got.contract
+    assert meta.physics == PhysicsConfig("realistic", dt=0.01)
     assert meta.airframe.same_body(Airframe.load("hexacopter")) and meta.track.name == "circle"
 
 
 @needs_onnx
-@pytest.mark.parametrize("reader", ["OnnxPolicy", "read_policy_info"])
+@pytest.mark.parametrize("reader", READERS)
 @pytest.mark.parametrize("entries, words", [
     ({"hexsitl_airframe": json.dumps(Airframe.load("quadcopter").to_dict())},
      "metadata hexsitl.airframe: the body has 4 rotors but output 'motor_commands' has 6 motor commands"),
@@ -192,7 +194,7 @@ def test_both_readers_load_the_old_fixture(reader):
     ({"hexsitl_physics": json.dumps(PhysicsConfig("realistic", dt=0.02).to_dict())},
      "metadata hexsitl.control_rate_hz: 100 Hz disagrees with the physics' dt = 0.02 s"),
 ])
-def test_both_readers_refuse_with_one_line(tmp_path, reader, entries, words):
+def test_every_reader_refuses_with_one_line(tmp_path, reader, entries, words):
     path = with_meta(tmp_path, **entries)
     with pytest.raises(FileFormatError) as err:
         readers()[reader](path)
@@ -200,10 +202,11 @@ def test_both_readers_refuse_with_one_line(tmp_path, reader, entries, words):
 
 
 @needs_onnx
-@pytest.mark.parametrize("reader", ["OnnxPolicy", "read_policy_info"])
-def test_both_readers_take_the_full_physics(tmp_path, reader):
+@pytest.mark.parametrize("reader", READERS)
+def test_every_reader_takes_the_full_physics(tmp_path, reader):
     physics = PhysicsConfig("realistic", dt=0.005, motor_tau=0.06)
     path = with_meta(tmp_path, hexsitl_physics=json.dumps(physics.to_dict()), hexsitl_control_rate_hz="200")
     got = readers()[reader](path)
-    assert (got.physics_config if reader == "OnnxPolicy" else got.config) == physics
-    assert got.control_rate_hz == 200.0
+    meta = got if reader == "read_metadata" else got.contract
+    assert meta.physics == physics
+    assert meta.control_rate_hz == 200.0

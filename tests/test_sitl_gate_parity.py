@@ -72,12 +72,12 @@ class Pair:
 def test_policy_laps_agree():
     """A policy flying the circle for 12 s: every pass and lap at the same step."""
     pytest.importorskip("onnxruntime")
-    from hexsitl.sitl.pilot import OnnxPilot
+    from hexsitl.sitl.policy_pilot import OnnxPilot
 
     pilot = OnnxPilot(POLICY)
     track = load_track("circle")
     pair = Pair(track)
-    start = pilot.info.track.start_position
+    start = pilot.contract.track.start_position
     pair.place(start)
 
     def act(state, target):

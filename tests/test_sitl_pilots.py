@@ -18,11 +18,11 @@ from hexsitl.models.control import PositionController  # noqa: E402
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
+from hexsitl.sitl.leg_plan import Envelope, Pilot, PilotMode, plan_legs  # noqa: E402
 from hexsitl.sitl.mission import Mission, MissionItem  # noqa: E402
 from hexsitl.sitl.modes import CommandResult, FlightMode, Severity  # noqa: E402
 from hexsitl.sitl.params import ParamStore  # noqa: E402
-from hexsitl.sitl.pilot import OnnxPilot  # noqa: E402
-from hexsitl.sitl.pilots import Envelope, Pilot, PilotMode, plan_legs  # noqa: E402
+from hexsitl.sitl.policy_pilot import OnnxPilot  # noqa: E402
 from hexsitl.sitl.preflight import check_policy  # noqa: E402
 from hexsitl.sitl.vehicle import Vehicle  # noqa: E402
 from hexsitl.tracks import load_track  # noqa: E402
@@ -44,7 +44,7 @@ def items_at(points, alt=2.5, radius=1.0, yaws=None):
 
 def vehicle(policy=POLICY, mission=None, **params):
     pilot = OnnxPilot(policy)
-    body, cfg = pilot.info.airframe, pilot.info.config
+    body, cfg = pilot.contract.airframe, pilot.contract.physics
     store = ParamStore()
     for k, v in params.items():
         assert store.set(k, v) is None
@@ -98,8 +98,8 @@ def test_plan_legs_rules():
 def test_preflight_passes_fixture_and_fails_undertrained():
     for path, ok in ((POLICY, True), (UNDERTRAINED, False)):
         p = OnnxPilot(path)
-        ctrl = PositionController(p.info.airframe, p.info.config)
-        r = check_policy(p, p.info.airframe, p.info.config, ctrl, p.info.track, 3.0)
+        ctrl = PositionController(p.contract.airframe, p.contract.physics)
+        r = check_policy(p, p.contract.airframe, p.contract.physics, ctrl, p.contract.track, 3.0)
         assert r.ok is ok
         if ok:
             assert r.flown == pytest.approx(3.0) and r.reason == ""

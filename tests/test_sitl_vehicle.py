@@ -16,12 +16,14 @@ pytest.importorskip("pymavlink")
 from hexsitl.models.airframe import Airframe  # noqa: E402
 from hexsitl.models.control import PositionController  # noqa: E402
 from hexsitl.models.dynamics import PhysicsConfig  # noqa: E402
+from hexsitl.policy.onnx import read_metadata  # noqa: E402
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
+from hexsitl.sitl.leg_plan import Pilot  # noqa: E402
 from hexsitl.sitl.mission import Mission  # noqa: E402
 from hexsitl.sitl.modes import CommandResult, FlightMode, LandedState, Phase, Severity  # noqa: E402
 from hexsitl.sitl.params import ParamStore  # noqa: E402
-from hexsitl.sitl.pilot import OnnxPilot, read_policy_info  # noqa: E402
+from hexsitl.sitl.policy_pilot import OnnxPilot  # noqa: E402
 from hexsitl.sitl.vehicle import GateReached, StatusText, Vehicle  # noqa: E402
 from hexsitl.tracks import load_track  # noqa: E402
 
@@ -51,9 +53,9 @@ def take_off(v, alt=2.0):
 
 
 def test_policy_metadata():
-    info = read_policy_info(POLICY)
-    assert info.config.physics.value == "realistic" and info.config.dt == pytest.approx(0.01)
-    assert info.control_rate_hz == 100 and info.n_outputs == 6
+    info = read_metadata(POLICY, "sitl")
+    assert info.physics.physics.value == "realistic" and info.physics.dt == pytest.approx(0.01)
+    assert info.control_rate_hz == 100 and info.n_rotors == 6
     assert info.airframe.same_body(Airframe.load("hexacopter"))
     assert info.track.name == "circle"
 
@@ -229,3 +231,31 @@ def test_the_policy_takes_over_at_rest_at_its_start_or_before_the_target_gate():
     v.start_mission()
     gate = v.mission.track.gate_positions[0]
     np.testing.assert_allclose(v.entry_point(), gate - ENTRY_OFFSET * v.mission.track.gate_normals[0])
+
+
+def test_the_observer_sees_every_step_with_its_events_and_parameter_changes():
+    records = []
+    v = make_vehicle()
+    v.observer = records.append
+    v.params.set("MIS_TAKEOFF_ALT", 2.0)
+    v.param_changed("MIS_TAKEOFF_ALT")
+    take_off(v, 2.0)
+    n_takeoff = len(records)
+    v.events.clear()
+    assert v.start_mission() is CommandResult.ACCEPTED
+    assert run(v, 20, lambda v: sum(isinstance(e, GateReached) for e in v.events) >= 2)
+    times = np.array([r.time for r in records])
+    np.testing.assert_allclose(np.diff(times), v.dt, rtol=1e-9)  # one record per control step, none skipped
+    assert times[-1] == v.time and len(records) == round(v.time / v.dt)
+    first = records[0]
+    assert first.params == (("MIS_TAKEOFF_ALT", 2.0),) and all(not r.params for r in records[1:])
+    assert [e.text for e in first.events if isinstance(e, StatusText)] == ["armed"]
+    assert first.armed and first.mode is FlightMode.TAKEOFF and first.phase is Phase.TAKEOFF
+    gates = [(r.time, e.gate) for r in records for e in r.events if isinstance(e, GateReached)]
+    assert [g for _, g in gates[:2]] == [0, 1]
+    mission = records[n_takeoff:]
+    assert {r.pilot for r in mission} <= {Pilot.POLICY, Pilot.MODEL} and all(r.mode is FlightMode.MISSION
+                                                                          for r in mission)
+    np.testing.assert_array_equal(records[-1].state, v.state)
+    np.testing.assert_array_equal(records[-1].commands, v.commands)
+    assert records[-1].target_gate == v.tracker.target

@@ -1,4 +1,8 @@
-"""Fitness evaluation: a deterministic 12 s rollout from the track's start (the paper's fitness)."""
+"""Fitness evaluation: a deterministic 12 s rollout from the track's start (the paper's fitness).
+
+Also where a policy is opened from what `train` writes (`trained_policy`, `load_policy`): the
+policies themselves are hexsitl.policy's.
+"""
 
 from __future__ import annotations
 
@@ -9,9 +13,13 @@ import numpy as np
 
 from hexsitl.actions import commands_to_actions
 from hexsitl.env.config import CrashReason, EnvConfig, StartConfig
+from hexsitl.env.factory import make_core, resolve_inputs
+from hexsitl.errors import TrainingError
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.config import TrainConfig
 from hexsitl.models.dynamics import PhysicsConfig
+from hexsitl.policy.onnx import OnnxPolicy
+from hexsitl.policy.sb3 import SB3Policy
 
 
 @dataclass(frozen=True)
@@ -42,6 +50,21 @@ class EvalResult:
                 "steps": self.steps}
 
 
+def trained_policy(run_dir) -> SB3Policy:
+    """The SB3 policy of training folder `run_dir` (TrainingError unless it is a complete one)."""
+    run_dir = art.check_run_dir(run_dir)
+    path = run_dir / art.NORMALISATION
+    if not path.is_file():
+        raise TrainingError(f"{run_dir}: not a trained policy folder (missing {art.NORMALISATION})")
+    return SB3Policy(run_dir / art.MODEL, art.Normalisation.load(path), source=run_dir)
+
+
+def load_policy(path):
+    """A training folder (SB3) or an .onnx file, as a commands callable."""
+    path = Path(path)
+    return OnnxPolicy(path) if path.suffix == ".onnx" else trained_policy(path)
+
+
 def evaluation_config(physics) -> EnvConfig:
     """The env of the paper's fitness: the track's fixed start and its own bounds.
 
@@ -54,8 +77,6 @@ def evaluation_config(physics) -> EnvConfig:
 
 def rollout(policy, airframe, track, env_config: EnvConfig):
     """One deterministic episode. Returns (StepOut of the end, positions (T+1, 3), speeds)."""
-    from hexsitl.env.factory import make_core
-
     core = make_core(airframe, track, env_config, n_envs=1, seed=0)
     obs = core.reset(0)
     positions, speeds = [core.states[0, 0:3].copy()], [float(np.linalg.norm(core.states[0, 3:6]))]
@@ -72,8 +93,6 @@ def rollout(policy, airframe, track, env_config: EnvConfig):
 
 def _check_fit(source, policy, airframe, config: EnvConfig) -> None:
     """TrainingError unless the policy commands this body's rotors at the flight's control rate."""
-    from hexsitl.errors import TrainingError
-
     model = getattr(policy, "model", None)
     n = getattr(policy, "n_act", None) or (model.action_space.shape[0] if model is not None else None)
     if n is not None and n != airframe.n_rotors:
@@ -96,14 +115,9 @@ def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None
         policy, airframe, physics: override what is read from run_dir (physics: a name or a
             PhysicsConfig).
     """
-    from hexsitl.env.factory import resolve_inputs
-    from hexsitl.learning.policy import load_policy
-
     run_dir = Path(run_dir)
     max_reward = None
     if run_dir.suffix == ".onnx":
-        from hexsitl.exporters.onnx_policy import OnnxPolicy
-
         pol = policy or OnnxPolicy(run_dir)
         airframe = airframe or pol.airframe
         track = track or pol.track

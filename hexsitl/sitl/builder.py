@@ -5,9 +5,24 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+from hexsitl import __version__
 from hexsitl.errors import SitlError
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.control import PositionController
+from hexsitl.policy.contract import PolicyMetadata
+from hexsitl.simulator import Simulator
+from hexsitl.sitl.flightlog import FlightLog
 from hexsitl.sitl.geo import Home
+from hexsitl.sitl.leg_plan import PilotMode
+from hexsitl.sitl.link import Endpoint, Link, load_signing_key
+from hexsitl.sitl.mission import MIN_GATE_ALTITUDE, Mission
+from hexsitl.sitl.mission_protocol import MissionProtocol
+from hexsitl.sitl.params import ParamProtocol, ParamStore
+from hexsitl.sitl.policy_pilot import OnnxPilot
 from hexsitl.sitl.server import Server, ServerConfig
+from hexsitl.sitl.telemetry import Telemetry
+from hexsitl.sitl.vehicle import Vehicle
+from hexsitl.tracks import load_track
 
 DEFAULT_GCS = "udpout:127.0.0.1:14550"
 DEFAULT_API = "udpout:127.0.0.1:14540"
@@ -18,29 +33,26 @@ def params_path_for(log) -> Path | None:
     return None if log is None else Path(log).with_suffix(".params.toml")
 
 
-def resolve_airframe(model, info):
-    """The body to fly: MODEL (name or file) and/or the policy metadata's; they must agree."""
-    from hexsitl.models.airframe import Airframe
-
+def resolve_airframe(model, info: PolicyMetadata, path) -> Airframe:
+    """The body to fly: MODEL (name or file) and/or the metadata `info` of the policy file at
+    `path`; they must agree."""
+    path = Path(path)
     meta = info.airframe
     if model is None:
         if meta is None:
-            raise SitlError(f"{info.path}: the policy's metadata carries no airframe; pass --model")
+            raise SitlError(f"{path}: the policy's metadata carries no airframe; pass --model")
         return meta
     body = Airframe.load(model, allow_collisions=True)
     if meta is not None and not body.same_body(meta):
-        raise SitlError(f"--model {model} is not the body the policy {info.path.name} was trained for "
+        raise SitlError(f"--model {model} is not the body the policy {path.name} was trained for "
                         f"('{meta.name}' in its metadata)")
-    if body.n_rotors != info.n_outputs:
-        raise SitlError(f"--model {model} has {body.n_rotors} rotors, the policy commands {info.n_outputs}")
+    if body.n_rotors != info.n_rotors:
+        raise SitlError(f"--model {model} has {body.n_rotors} rotors, the policy commands {info.n_rotors}")
     return body
 
 
-def resolve_mission(track, info, home: Home):
+def resolve_mission(track, info: PolicyMetadata, home: Home):
     """The mission before any upload: --track, else the policy's training track, else none."""
-    from hexsitl.sitl.mission import MIN_GATE_ALTITUDE, Mission
-    from hexsitl.tracks import load_track
-
     t = load_track(track) if track is not None else info.track
     if t is None:
         return None
@@ -65,38 +77,24 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
             parameters persist next to it. pilot_mode: "auto", "policy" or "model" (HX_PILOT), None =
             the persisted value.
     """
-    from hexsitl.models.control import PositionController
-    from hexsitl.simulator import Simulator
-    from hexsitl.sitl.flightlog import FlightLog
-    from hexsitl.sitl.link import Endpoint, Link, load_signing_key
-    from hexsitl.sitl.mission_protocol import MissionProtocol
-    from hexsitl.sitl.params import ParamProtocol, ParamStore
-    from hexsitl.sitl.pilot import OnnxPilot
-    from hexsitl.sitl.telemetry import Telemetry
-    from hexsitl.sitl.vehicle import Vehicle
-
     home = home if home is not None else Home()
     pilot = OnnxPilot(policy)
-    airframe = resolve_airframe(model, pilot.info)
-    mission = resolve_mission(track, pilot.info, home)
+    airframe = resolve_airframe(model, pilot.contract, pilot.path)
+    mission = resolve_mission(track, pilot.contract, home)
     endpoints = [Endpoint.parse(e) for e in (gcs, api) if e]
     if not endpoints:
         raise SitlError("at least one link (--gcs or --api) is needed")
     key = load_signing_key(signing_key) if signing_key is not None else None
-    from hexsitl.sitl.pilots import PilotMode
-
     overrides = {} if speed is None else {"HX_SIM_SPEED": float(speed)}
     if pilot_mode is not None:
         overrides["HX_PILOT"] = int(PilotMode[pilot_mode.upper()])
     params = ParamStore(params_path_for(log), overrides=overrides)
-    physics = pilot.info.config
+    physics = pilot.contract.physics
     controller = PositionController(airframe, physics)
     vehicle = Vehicle(Simulator(airframe, physics), controller, params, pilot=pilot, mission=mission)
     if vehicle.pilot_mode is not PilotMode.MODEL:
         vehicle.preflight_check()  # now, so that arming answers at once (the verdict is cached)
     uid = int.from_bytes(hashlib.sha256(airframe.genome.tobytes()).digest()[:8], "little")
-    from hexsitl import __version__
-
     version = tuple(int(x) for x in (__version__.split(".") + ["0", "0"])[:3] if x.isdigit())
     telemetry = Telemetry(vehicle, home, uid=uid, version=(version + (0, 0, 0))[:3])
     settings = lambda: (params["HX_MIS_LOOP"] == 1, params["HX_WORLD_RAD"])  # noqa: E731

@@ -86,16 +86,10 @@ def apply_mode(ctx, main: int, sub: int) -> CommandResult:
     mode = FlightMode.from_main_sub(main, sub if sub else 3)
     if mode is None:
         name = PX4_MANUAL_MAIN.get(main, f"{main}/{sub}")
-        v.events.append(_text(Severity.WARNING, f"mode {name} not available: it needs a pilot"))
+        v.say(Severity.WARNING, f"mode {name} not available: it needs a pilot")
         return CommandResult.DENIED
     return {FlightMode.TAKEOFF: lambda: v.takeoff(None), FlightMode.HOLD: v.hold,
             FlightMode.MISSION: v.start_mission, FlightMode.RTL: v.rtl, FlightMode.LAND: v.land}[mode]()
-
-
-def _text(severity, text):
-    from hexsitl.sitl.events import StatusText
-
-    return StatusText(severity, text)
 
 
 def mission_start(ctx, a):

@@ -132,7 +132,7 @@ class Link:
             self.sock.bind(("127.0.0.1" if endpoint.loopback else "0.0.0.0", 0))
         self.mav = self.m.MAVLink(self, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
         self.signed = signing_key is not None
-        if self.signed:
+        if signing_key is not None:
             s = self.mav.signing
             s.secret_key, s.link_id, s.sign_outgoing = bytes(signing_key), link_id, True
             s.timestamp = signing_timestamp()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from functools import cache
 
+from hexsitl.errors import require
+
 #: identity of the simulated vehicle (docs/conventions.md, "MAVLink vehicle conventions")
 SYSTEM_ID = 1
 COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
@@ -12,6 +14,4 @@ COMPONENT_ID = 1  # MAV_COMP_ID_AUTOPILOT1
 @cache
 def dialect():
     """The pymavlink MAVLink 2 `common` dialect module (raises MissingExtraError without pymavlink)."""
-    from hexsitl.errors import require
-
     return require("pymavlink.dialects.v20.common", "sitl")

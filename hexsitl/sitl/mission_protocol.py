@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from hexsitl.sitl.mavlink import dialect
 from hexsitl.sitl.mission import ACCEPTED, MAX_ITEMS, NO_SPACE, UNSUPPORTED, Mission, MissionItem, MissionRejected
 
 TYPE_MISSION = 0
@@ -50,8 +51,6 @@ class MissionProtocol:
     """
 
     def __init__(self, home, mission_source, settings, retry_after: float = 0.5, max_retries: int = 8):
-        from hexsitl.sitl.mavlink import dialect
-
         self.mav = dialect()
         self.home = home
         self.mission_source = mission_source

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hexsitl.env.config import EnvConfig, StartConfig
+from hexsitl.simulator import Simulator
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground import inside
 
@@ -40,8 +41,6 @@ def start_state(controller, track) -> np.ndarray:
 
 def check_policy(pilot, airframe, config, controller, track, seconds: float) -> PreflightResult:
     """Fly `pilot` (an OnnxPilot) on `track` for `seconds` from a hover; see the module doc."""
-    from hexsitl.simulator import Simulator
-
     if track is None:
         return PreflightResult(False, "no track to fly", 0.0, 0)
     sim = Simulator(airframe, config)

@@ -54,7 +54,7 @@ class Server:
         self.running = False
         self._last_status = -1.0
         self._seen = (None, None, None)
-        self._anchor = None
+        self._anchor: tuple[float, float, float] | None = None  # (wall s, simulated s, speed) of the pace
         param_protocol.on_change = self._param_changed
 
     # ---- the loop -------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Who flies each leg of a mission: the learned ONNX policy or the model-based PositionController.
+"""The leg plan: who flies each leg of a mission, the learned ONNX policy or the model-based PositionController.
 
 The `HX_PILOT` parameter picks the rule (`PilotMode`):
 

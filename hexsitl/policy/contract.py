@@ -1,7 +1,8 @@
 """The ONNX policy contract: what an exported hexsitl controller holds, in one place.
 
-The exporter (hexsitl.exporters.onnx_export) writes it and every reader (OnnxPolicy, the SITL
-pilot) reads it through this module:
+The exporter (hexsitl.exporters.onnx_export) writes it and every reader (hexsitl.policy.onnx:
+OnnxPolicy, read_metadata; the SITL's policy pilot builds on OnnxPolicy) reads it through this
+module:
 
 - one input INPUT_NAME, float32 [batch, OBS_SIZE]: the raw racing observation of layout
   OBS_LAYOUT (hexsitl.observation);
@@ -21,17 +22,14 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from hexsitl import __version__
 from hexsitl.actions import COMMAND_RANGE, MAPPING
 from hexsitl.errors import FileFormatError, HexsitlError
+from hexsitl.models.airframe import Airframe
 from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.observation import OBS_FRAMES, OBS_LAYOUT, OBS_NAMES, OBS_SIZE, OBS_UNITS
-
-if TYPE_CHECKING:
-    from hexsitl.models.airframe import Airframe
-    from hexsitl.tracks import Track
+from hexsitl.tracks import Track, list_tracks, load_track
 
 INPUT_NAME = "obs"
 OUTPUT_NAME = "motor_commands"
@@ -201,8 +199,6 @@ def _check_action(path, text: str | None, n_outputs: int) -> None:
 def _airframe(path, text: str | None, n_outputs: int) -> Airframe | None:
     if text is None:
         return None
-    from hexsitl.models.airframe import Airframe
-
     d = _object(path, KEY_AIRFRAME, text, "with a 'genome'")
     if "genome" not in d:
         raise _fail(path, KEY_AIRFRAME, "expected a JSON object with a 'genome'")
@@ -254,41 +250,6 @@ def _physics(path, text: str | None, rate_text: str | None) -> PhysicsConfig:
 def _track(path, text: str | None) -> Track | None:
     if not text:
         return None
-    from hexsitl.tracks import Track, list_tracks, load_track
-
     if text in list_tracks():
         return load_track(text)
     return Track.from_dict(_json(path, KEY_TRACK, text), f"{path}: metadata {KEY_TRACK}")
-
-
-def open_session(path, extra: str):
-    """An onnxruntime session of the policy file at `path` (one thread, CPU, warnings off).
-
-    extra: the pip extra that brings onnxruntime, named when it is missing ("sitl", "export").
-    Raises FileFormatError (one line) for a missing or unloadable file.
-    """
-    from pathlib import Path
-
-    from hexsitl.errors import require
-
-    ort = require("onnxruntime", extra)
-    path = Path(path)
-    if not path.is_file():
-        raise FileFormatError(path, None, "no such ONNX file")
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 1
-    opts.inter_op_num_threads = 1
-    opts.log_severity_level = 3
-    try:
-        return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
-    except Exception as exc:  # onnxruntime raises its own exception types for unreadable models
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-        raise FileFormatError(path, None, f"not a loadable ONNX model: {first}") from None
-
-
-def read_session(path, session) -> tuple[dict, PolicyMetadata]:
-    """(metadata props, checked PolicyMetadata) of an open session: signature, then metadata."""
-    n_out = check_signature(path, [(i.name, i.shape) for i in session.get_inputs()],
-                            [(o.name, o.shape) for o in session.get_outputs()])
-    props = dict(session.get_modelmeta().custom_metadata_map)
-    return props, PolicyMetadata.from_props(props, n_out, path)
