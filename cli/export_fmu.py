@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from hexsitl.atomic import check_file_target, output_file
-from hexsitl.cli.options import force_option
+from hexsitl.cli.options import STEP_SECONDS, SUBSTEPS, force_option
 
 
 @click.command("fmu")
@@ -17,9 +17,9 @@ from hexsitl.cli.options import force_option
               show_default=True, help="Which of hexsitl's physics the FMU simulates.")
 @click.option("--kind", type=click.Choice(["cs", "me", "both"]), default="cs", show_default=True,
               help="Co-Simulation, Model Exchange, or both interfaces in one FMU.")
-@click.option("--dt", type=float, default=0.01, show_default=True,
+@click.option("--dt", type=STEP_SECONDS, default=0.01, show_default=True,
               help="Internal (Co-Simulation) step in s; communication steps must be multiples of it.")
-@click.option("--substeps", type=int, default=1, show_default=True, help="Integrator steps per dt.")
+@click.option("--substeps", type=SUBSTEPS, default=1, show_default=True, help="Integrator steps per dt.")
 @click.option("--inertia-clamp/--no-inertia-clamp", default=None,
               help="The public code's 0.01 kg m^2 inertia floor (default: on for paper, off for realistic).")
 @click.option("--identifier", default=None, help="modelIdentifier (C identifier); default hexsitl_<name>.")

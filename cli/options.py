@@ -30,6 +30,13 @@ class Finite(click.FloatRange):
         return super().convert(rv, param, ctx)
 
 
+#: a physics step in s: positive and at most 0.1 s (the motors' lag is 0.04 s, hexsitl steps 0.01 s;
+#: a longer step no longer resolves the motors and the explicit integrators diverge)
+STEP_SECONDS = Finite(0, 0.1, min_open=True)
+#: integrator steps per physics step
+SUBSTEPS = click.IntRange(1, 1000)
+
+
 def force_option(what: str):
     """--force: replace an existing output (`what` names it) instead of refusing."""
     return click.option("--force", is_flag=True, help=f"Replace {what} if it exists (default: refuse).")

@@ -511,8 +511,8 @@ def test_cli_exports_and_warns(tmp_path, capsys):
 @pytest.mark.parametrize("args, words", [
     (["no_such_body"], "unknown airframe"),
     (["hexacopter", "--identifier", "9lives"], "not a C identifier"),
-    (["hexacopter", "--dt", "-0.01"], "dt must be a positive"),
-    (["hexacopter", "--substeps", "0"], "substeps must be a positive integer"),
+    (["hexacopter", "--dt", "-0.01"], "'--dt': -0.01 is not in the range 0<x<=0.1"),
+    (["hexacopter", "--substeps", "0"], "'--substeps': 0 is not in the range 1<=x<=1000"),
 ])
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, words):
     code, _, err = _run_cli(["export", "fmu", *args, "--out", str(tmp_path / "x.fmu")], capsys)
