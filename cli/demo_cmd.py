@@ -104,7 +104,7 @@ class _Printer:
                            f"{_gate_list(r.fresh_best)}, standard hexacopter {_gate_list(r.fresh_baseline)}")
             click.secho("What this shows: the whole pipeline on one track in minutes. What it does not: one short "
                         "run with one retraining per body is no significance test, so it cannot say whether the "
-                        "evolved body is better than the hexacopter; docs/results.md has runs that test that.",
+                        "evolved body is better than the hexacopter; docs/lab/results.md has runs that test that.",
                         fg="yellow")
         elif step is Step.BEST_BODY:
             click.echo(f"mass {r.mass:.3f} kg, hover attitude (deg) {_rounded(r.hover_euler_deg, 1)}, "

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The lab-scale experiment behind docs/results.md ("Lab preset"): the lab preset on circle and
+# The lab-scale experiment behind docs/lab/results.md ("Lab preset"): the lab preset on circle and
 # figure8 (different run seeds), both starting around the standard hexacopter with warm-start
 # inheritance, and the report of both. Optional step circle-cold: the circle run with the same
 # seed and inheritance off (1 generation, no fresh seeds: the search alone), for a cold vs warm
-# search on equal terms (not run for docs/results.md for lack of time; see there). Every step resumes where a stopped run left off: rerun the
+# search on equal terms (not run for docs/lab/results.md for lack of time; see there). Every step resumes where a stopped run left off: rerun the
 # script after a crash, a kill or the end of a session and it continues.
 #
 #   bash examples/lab_experiment.sh [OUTDIR] [STEP...]     # default OUTDIR: runs-lab

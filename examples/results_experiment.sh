@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The experiment behind docs/results.md: quick-preset evolution on circle and figure8, the
+# The experiment behind docs/lab/results.md: quick-preset evolution on circle and figure8, the
 # report of both runs, and the cross-task comparison of both best bodies against the standard
 # hexacopter. Every step resumes where a stopped run left off, so rerunning this script after
 # a crash, a kill or the end of a session continues the experiment instead of restarting it.
@@ -7,7 +7,7 @@
 #   bash examples/results_experiment.sh [OUTDIR]     # default OUTDIR: runs
 #
 # Measured on a 2-core machine: about 9 minutes per evolution run and 31 for the comparison
-# (docs/results.md).
+# (docs/lab/results.md).
 set -euo pipefail
 OUT=${1:-runs}
 HEXSITL=${HEXSITL:-hexsitl}

@@ -95,7 +95,7 @@ class EvolutionConfig(ConfigFile):
     #: generations after the initial population (paper 40)
     generations: int = 2
     #: environment steps of PPO per training (paper 2.5e8); 3.5 M is about 50 s on one core, the
-    #: onset of learning: the hexacopter on circle passes 0-45 gates there, by seed (docs/results.md)
+    #: onset of learning: the hexacopter on circle passes 0-45 gates there, by seed (docs/lab/results.md)
     steps: int = 3_500_000
     #: physics of the training environment: "paper" (the paper's model, fast) or "realistic"
     physics: str = "paper"
