@@ -340,7 +340,7 @@ def _final_training(run: _Run) -> FinalTrainingResult:
 def _exports(run: _Run) -> ExportsResult:
     onnx_path = export_onnx(run.out / "best", run.out / "best.onnx")
     onnx_gates = evaluate(onnx_path).gates
-    body: BestBodyResult = run.result(Step.BEST_BODY)  # type: ignore[assignment]
+    body: BestBodyResult = run.result(Step.BEST_BODY)
     px4 = None
     if body.hover_feasible:
         export_px4(body.airframe, run.out / "best.params")

@@ -35,6 +35,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 from hexsitl.errors import ConfigError, FileFormatError, SitlError
 from hexsitl.policy.onnx import read_metadata
@@ -104,7 +105,7 @@ class GroundStation:
         self.vehicle: tuple[str, int] | None = None  # (host, port) the vehicle sends from
         self.sim_ms = 0
         self.proc: subprocess.Popen | None = None
-        self.log = None
+        self.log: IO[str] | None = None
         self.deadline = math.inf
         self.heartbeat_s = heartbeat_s
         self._pending: collections.deque = collections.deque()
