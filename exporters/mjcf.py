@@ -86,7 +86,7 @@ class MjcfConfig:
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
-    track: object | None = None
+    track: Track | str | None = None  # a Track after construction
     floor: bool | None = None
 
     def __post_init__(self):
@@ -97,7 +97,7 @@ class MjcfConfig:
                               f"{type(self.physics).__name__}")
         if self.track is not None:
             if not isinstance(self.track, Track):
-                object.__setattr__(self, "track", Track.load(self.track))
+                object.__setattr__(self, "track", Track.load(str(self.track)))
 
     @property
     def timestep(self) -> float:
@@ -164,7 +164,8 @@ def reference_rotor_speed_sum(airframe: Airframe, hover_result) -> float:
 def drag_coefficients(airframe: Airframe, physics: PhysicsConfig, hover_result) -> tuple[float, float]:
     """(c_x, c_y) N/(m/s): force = -c v_body along body x and y; c = m k sum(omega_hover)."""
     total = reference_rotor_speed_sum(airframe, hover_result)
-    return tuple(float(airframe.mass * k * total) for k in physics.drag)
+    c_x, c_y = (float(airframe.mass * k * total) for k in physics.drag)
+    return c_x, c_y
 
 
 def start_state(airframe: Airframe, physics: PhysicsConfig, track, hover_result) -> np.ndarray:
@@ -348,6 +349,7 @@ def mjcf_text(airframe: Airframe, config: MjcfConfig = MjcfConfig(), hover_resul
         _sub(world, "geom", name="floor", type="plane", size=_vec([ext, ext, 0.05]), material="grid")
     track = config.track
     if track is not None:
+        assert isinstance(track, Track)  # MjcfConfig loads a name or path
         _add_track(world, track)
         _sub(world, "camera", name="overview", mode="targetbody", target="drone",
              pos=_vec(frames.vector(np.asarray(track.bounds_min)) + np.array([-2.0, 2.0, 4.0])))
@@ -366,6 +368,7 @@ def mjcf_text(airframe: Airframe, config: MjcfConfig = MjcfConfig(), hover_resul
             attrs.update(dyntype="filter", dynprm=_num(phys.motor_tau))
         _sub(actuator, "general", **attrs)
     if realistic:
+        assert drag is not None  # computed for realistic physics
         for name, gear, c in (("drag_x", "1 0 0 0 0 0", drag[0]), ("drag_y", "0 1 0 0 0 0", drag[1])):
             _sub(actuator, "general", name=name, site="cg", gear=gear, gainprm="0", biastype="affine",
                  biasprm=_vec([0, 0, -c]), group="3")
@@ -409,7 +412,7 @@ def export_mjcf(airframe: Airframe, path, config: MjcfConfig = MjcfConfig(), *,
     """
     if hover_result is None:
         hover_result = hover(airframe, mode="free")
-    warnings = ()
+    warnings: tuple[str, ...] = ()
     if not hover_result.feasible:
         warnings = (f"body '{airframe.name}' cannot hover (torque-balanced thrust-to-weight "
                     f"{hover_result.thrust_to_weight:.3f}); the MJCF model is written anyway, "
