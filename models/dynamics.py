@@ -298,14 +298,3 @@ def initial_state(physics, n_rotors: int) -> np.ndarray:
     if physics is Physics.REALISTIC:
         x0[6] = 1.0
     return x0
-
-
-def linearise(physics, n_rotors: int, x0, u0, p) -> tuple[np.ndarray, np.ndarray]:
-    """Jacobians A = df/dx (nx, nx), B = df/du (nx, n) of the continuous model at (x0, u0, p)."""
-    f = continuous_dynamics(physics, n_rotors)
-    x, u, ps = _symbols(Physics.parse(physics), n_rotors)
-    xdot = f(x, u, ps)
-    jac = ca.Function(f"hexsitl_{Physics.parse(physics).value}_jacobian{n_rotors}", [x, u, ps],
-                      [ca.jacobian(xdot, x), ca.jacobian(xdot, u)])
-    A, B = jac(x0, u0, p)
-    return np.array(A), np.array(B)

@@ -185,7 +185,11 @@ class RayBackend:
             self._ray.shutdown()
 
 
-def make_backend(execution: ExecutionConfig, evaluator: str, window: int, threads: int):
+#: any of the three backends (each has run, abort and close)
+TrainingBackend = InlineBackend | LocalBackend | RayBackend
+
+
+def make_backend(execution: ExecutionConfig, evaluator: str, window: int, threads: int) -> TrainingBackend:
     """The backend an ExecutionConfig names."""
     if execution.backend is Backend.INLINE:
         return InlineBackend(evaluator, window)
@@ -194,4 +198,4 @@ def make_backend(execution: ExecutionConfig, evaluator: str, window: int, thread
     return LocalBackend(evaluator, window, execution.resolved_workers(threads), threads)
 
 
-__all__ = ["InlineBackend", "LocalBackend", "RayBackend", "make_backend"]
+__all__ = ["InlineBackend", "LocalBackend", "RayBackend", "TrainingBackend", "make_backend"]

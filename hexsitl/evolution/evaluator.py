@@ -21,7 +21,7 @@ import traceback
 import zipfile
 from dataclasses import replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -33,6 +33,9 @@ else:  # pragma: no cover
 from hexsitl import layout
 from hexsitl.errors import ConfigError, HexsitlError, TrainingError
 from hexsitl.evolution.task import Finished, IndividualOutcome, IndividualTask, to_jsonable
+
+if TYPE_CHECKING:  # the learning package imports torch; the trainer imports it when it runs
+    from hexsitl.learning import EvalResult, TrainResult
 
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
@@ -130,8 +133,8 @@ def train_and_evaluate(task: IndividualTask) -> IndividualOutcome:
 class _Repeat(NamedTuple):
     """One training of a body and its evaluation flight, with their wall times (s)."""
 
-    result: object  # hexsitl.learning.train.TrainResult
-    ev: object  # hexsitl.learning.evaluate.EvalResult
+    result: TrainResult
+    ev: EvalResult
     train_seconds: float
     eval_seconds: float
 

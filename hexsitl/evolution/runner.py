@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import os
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from hexsitl import layout
 from hexsitl.errors import ConfigError, RunStoreError
-from hexsitl.evolution.backends import make_backend
+from hexsitl.evolution.backends import TrainingBackend, make_backend
 from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, ExecutionConfig
 from hexsitl.evolution.evaluator import SECONDARY, check_plugins, load_plugin
 from hexsitl.evolution.lock import hold_lock
@@ -121,6 +121,9 @@ def start_run(run_dir, config: EvolutionConfig) -> RunStore:
 class _Loop:
     """One session of a run: drives the store to completion through a backend."""
 
+    #: where the trainings run (set by run_evolution before `drive`)
+    backend: TrainingBackend
+
     def __init__(self, store: RunStore, execution: ExecutionConfig, on_progress):
         self.store, self.cfg, self.execution = store, store.config, execution
         self.on_progress = on_progress or (lambda p: None)
@@ -142,8 +145,8 @@ class _Loop:
         gens = self.store.generations()
         last = gens[-1] if gens else None
         self.on_progress(Progress(self.phase, self.generation, self.cfg.generations, self.done,
-                                  self.cfg.total_trainings, last and last.best_fitness,
-                                  last and last.mean_fitness, key))
+                                  self.cfg.total_trainings, None if last is None else last.best_fitness,
+                                  None if last is None else last.mean_fitness, key))
 
     # ---- tasks ---------------------------------------------------------------------------
     def task(self, kind: TaskKind, key: str, genome, individual: int | None, seed: int,
@@ -198,7 +201,7 @@ class _Loop:
         return ({t.individual: t.fitness for t in rows},
                 {t.individual: (t.extra or {}).get(SECONDARY, 0.0) if t.trained else None for t in rows})
 
-    def train(self, tasks: list[IndividualTask], untrained: list[IndividualTask] = ()) -> None:
+    def train(self, tasks: list[IndividualTask], untrained: Sequence[IndividualTask] = ()) -> None:
         """Record the fitness-0 verdicts, then run the tasks not yet recorded."""
         known = self.store.training_keys()
         for task in untrained:
@@ -289,7 +292,7 @@ class _Loop:
         if self.cfg.fresh_initial_best and initial.id != best.id:
             groups.append((initial, body_tasks(TaskKind.FRESH_FIRST, initial)))
         tasks = [self.baseline_task(TaskKind.FRESH_BASELINE, r, Stream.FRESH) for r in range(k)]
-        untrained = []
+        untrained: list[IndividualTask] = []
         for rec, group in groups:
             (tasks if trainable(rec) else untrained).extend(group)
         self.train(tasks, untrained)
@@ -301,6 +304,7 @@ class _Loop:
             self.phase = "initial" if generation == 0 else "generation"
             previous = done.get(generation) or self.run_generation(generation, previous)
             first = first or previous
+        assert previous is not None and first is not None  # generation 0 always runs
         self.run_fresh(previous, first)
         self.phase = "finished"
         self.store.set_meta("status", "finished")

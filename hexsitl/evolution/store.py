@@ -261,6 +261,8 @@ class RunStore:
     # ---- meta and sessions ---------------------------------------------------------------
     @property
     def config(self) -> EvolutionConfig:
+        if self._config is None:  # read by create and open; a bare RunStore(...) has none
+            raise RunStoreError(f"{self.path}: the store was not opened with RunStore.create or RunStore.open")
         return self._config
 
     def meta(self, key: str, default=None):
@@ -305,7 +307,7 @@ class RunStore:
             c.executemany(_insert("individuals"), rows)
 
     def individuals(self, generation: int | None = None) -> list[IndividualRecord]:
-        sql, args = "SELECT * FROM individuals", ()
+        sql, args = "SELECT * FROM individuals", tuple[object, ...]()
         if generation is not None:
             sql, args = sql + " WHERE generation=?", (generation,)
         return [self._decode(f"individual {r['id']}", lambda r=r: IndividualRecord(
@@ -327,7 +329,7 @@ class RunStore:
         common = (task.key, task.kind, task.individual, replicate, _json([list(a) for a in task.genome]),
                   task.seed)
         if finished is None:
-            row = common + (0, 0.0) + (None,) * 9 + ("{}",) + (None,) * 5 + (now(),)
+            row: tuple = common + (0, 0.0) + (None,) * 9 + ("{}",) + (None,) * 5 + (now(),)
             with self._transaction() as c:
                 c.execute(_insert("trainings"), row)
             return
@@ -346,7 +348,7 @@ class RunStore:
                        _blob(o.episode_steps, "<i8")))
 
     def trainings(self, kind: str | None = None) -> list[TrainingRecord]:
-        sql, args = "SELECT * FROM trainings", ()
+        sql, args = "SELECT * FROM trainings", tuple[object, ...]()
         if kind is not None:
             sql, args = sql + " WHERE kind=?", (kind,)
         out = []

@@ -10,6 +10,9 @@ from typing import ClassVar
 from hexsitl.configfile import ConfigFile
 from hexsitl.errors import ConfigError
 
+#: (m) the widest out-of-bounds margin a training may add (the bundled tracks' boxes span 2-85 m)
+MAX_BOUNDS_MARGIN = 100.0
+
 
 def _is_int(value) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
@@ -48,7 +51,7 @@ class TrainConfig(ConfigFile):
         bounds_margin: (m) x, y, z widening of the out-of-bounds box during training only (the
             room the public code's current tracks give); evaluation uses the track's bounds.
         threads: torch threads, or "auto" (the default): the cores free when the training
-            starts, 1 when the machine is busy, at most 2 (`auto_threads`). The count used is
+            starts, 1 when the machine is busy, at most 2 (`hexsitl.cpu.auto_threads`). The count used is
             saved in the policy's config.toml and summary.json. Evolution workers use 1.
         keep_best_every: evaluate the paper's fitness (deterministic 12 s rollout from the
             start) every this many env steps, between PPO updates and at the end, and save
@@ -147,8 +150,9 @@ class TrainConfig(ConfigFile):
             raise ConfigError(f"gamma and gae_lambda must be at most 1, got {self.gamma!r} and {self.gae_lambda!r}")
         if not (_is_real(self.log_std_init) and math.isfinite(self.log_std_init)):
             raise ConfigError(f"log_std_init must be a finite number, got {self.log_std_init!r}")
-        if not all(math.isfinite(m) and m >= 0 for m in self.bounds_margin):
-            raise ConfigError(f"bounds_margin must be 3 finite margins >= 0 m, got {list(self.bounds_margin)}")
+        if not all(math.isfinite(m) and 0 <= m <= MAX_BOUNDS_MARGIN for m in self.bounds_margin):
+            raise ConfigError(f"bounds_margin must be 3 margins in [0, {MAX_BOUNDS_MARGIN:g}] m, "
+                              f"got {list(self.bounds_margin)}")
 
     def replace(self, **kw) -> TrainConfig:
         return replace(self, **kw)
