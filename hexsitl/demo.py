@@ -69,7 +69,8 @@ class DemoConfig:
     Model-based flight: `setpoint_seconds` s at each of SETPOINTS.
     SITL flight (`sitl`): the mission runs `sitl_mission_s` simulated s (the evaluation
     flight's 12 s), the ground station would stop early at `sitl_gate_cap` gates (the time
-    decides), and the whole flight has `sitl_timeout_s` wall-clock s.
+    decides), and the whole flight has `sitl_timeout_s` wall-clock s. `sitl_log`: a file name
+    in the output folder for the vehicle's JSON-lines flight log (None: none, as `hexsitl demo`).
     """
 
     track: str = "circle"
@@ -90,6 +91,7 @@ class DemoConfig:
     sitl_mission_s: float = 12.0
     sitl_gate_cap: int = 10_000
     sitl_timeout_s: float = 90.0
+    sitl_log: str | None = None
 
     def __post_init__(self):
         if isinstance(self.train_options, dict):
@@ -107,6 +109,9 @@ class DemoConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be a positive number of seconds, got {value!r}")
+        if self.sitl_log is not None and (not isinstance(self.sitl_log, str) or Path(self.sitl_log).name
+                                          != self.sitl_log or self.sitl_log in ("", ".", "..")):
+            raise ConfigError(f"sitl_log must be a file name in the output folder, got {self.sitl_log!r}")
         self.evolution_config()  # the evolution's own checks
 
     def evolution_config(self) -> EvolutionConfig:
@@ -232,7 +237,8 @@ class ExportsResult:
 class DemoResult:
     """What the demo did, one result per step; paths are relative to the output folder.
 
-    sitl: the SITL flight (hexsitl.sitl.ground_station.MissionFlight), None with `sitl` off.
+    sitl: the SITL flight (hexsitl.sitl.ground_station.MissionFlight), None with `sitl` off;
+    sitl_log: the vehicle's flight log of that flight, None without one.
     """
 
     config: DemoConfig
@@ -243,6 +249,7 @@ class DemoResult:
     final: FinalTrainingResult
     exports: ExportsResult
     sitl: MissionFlight | None
+    sitl_log: Path | None = None
 
 
 class DemoObserver:
@@ -352,8 +359,9 @@ def _exports(run: _Run) -> ExportsResult:
 def _sitl_flight(run: _Run) -> MissionFlight | None:
     if not run.config.sitl:
         return None
-    return fly_mission(run.out / "best.onnx", gates=run.config.sitl_gate_cap, mission_s=run.config.sitl_mission_s,
-                       timeout_s=run.config.sitl_timeout_s)
+    c = run.config
+    return fly_mission(run.out / "best.onnx", gates=c.sitl_gate_cap, mission_s=c.sitl_mission_s,
+                       timeout_s=c.sitl_timeout_s, log=None if c.sitl_log is None else run.out / c.sitl_log)
 
 
 #: each step's function, in Step order
@@ -390,7 +398,8 @@ def run_steps(config: DemoConfig, out, observer: DemoObserver | None = None) -> 
     return DemoResult(config=config, hexacopter=r[Step.HEXACOPTER], model_flight=r[Step.MODEL_FLIGHT],  # type: ignore[arg-type]
                       evolution=r[Step.EVOLUTION], best=r[Step.BEST_BODY],  # type: ignore[arg-type]
                       final=r[Step.FINAL_TRAINING], exports=r[Step.EXPORTS],  # type: ignore[arg-type]
-                      sitl=r[Step.SITL_FLIGHT])  # type: ignore[arg-type]
+                      sitl=r[Step.SITL_FLIGHT],  # type: ignore[arg-type]
+                      sitl_log=Path(config.sitl_log) if config.sitl and config.sitl_log is not None else None)
 
 
 def run_demo(config: DemoConfig, out_dir, *, force: bool = False, observer: DemoObserver | None = None) -> DemoResult:

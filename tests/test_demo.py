@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import shutil
 import zipfile
+from pathlib import Path
 
 import click
 import numpy as np
@@ -43,7 +45,8 @@ pytestmark = [
 
 TINY_PPO = {"n_envs": 32, "n_steps": 64, "batch_size": 512, "n_epochs": 1}
 TINY = DemoConfig(mu=1, lambda_=1, generations=1, steps=2048, inherit_steps=2048, fresh_seeds=1,
-                  train_options=TINY_PPO, workers=1, final_steps=2048, sitl_mission_s=3.0)
+                  train_options=TINY_PPO, workers=1, final_steps=2048, sitl_mission_s=3.0,
+                  sitl_log="sitl-flight.jsonl")
 
 
 class Recorder(_Printer):
@@ -145,6 +148,20 @@ def test_sitl_flight_agrees_with_its_log(demo):
         in s.events
 
 
+
+def test_sitl_flight_agrees_with_the_vehicles_flight_log(demo):
+    """The vehicle's own record (its JSON-lines flight log) of the gates the ground station counted."""
+    result, out, _, _ = demo
+    assert result.sitl_log == Path(TINY.sitl_log)
+    records = [json.loads(line) for line in (out / result.sitl_log).read_text().splitlines()]
+    passed = [re.fullmatch(r"gate \d+ \(item (\d+)\) passed", r.get("event", "")) for r in records]
+    assert [int(m.group(1)) for m in passed if m] == list(result.sitl.gate_seqs)
+    assert any(r.get("event") == "param HX_MIS_LOOP = 1" for r in records)  # the ground station's race setting
+    samples = [r for r in records if "pos" in r]
+    assert samples and samples[-1]["armed"] is False and abs(samples[-1]["pos"][2]) < 0.1  # landed, disarmed
+    assert samples[-1]["t"] <= result.sitl.sim_seconds + 0.1
+
+
 def test_cli_printer_output(demo):
     result, out, _, text = demo
     s = result.sitl
@@ -168,7 +185,8 @@ def test_defaults_are_the_demo_budget():
 
 @pytest.mark.parametrize("changes", [dict(final_steps=0), dict(final_threads=0), dict(sitl_mission_s=0.0),
                                      dict(sitl_timeout_s=float("nan")), dict(workers=-1), dict(mu=0),
-                                     dict(final_keep_best_every=0), dict(train_options={"steps": 5})])
+                                     dict(final_keep_best_every=0), dict(train_options={"steps": 5}),
+                                     dict(sitl_log="../outside.jsonl"), dict(sitl_log="")])
 def test_bad_config_is_refused(changes):
     with pytest.raises(ConfigError):
         DemoConfig(**changes)

@@ -417,7 +417,8 @@ def _check_flight(gates: int, takeoff_alt: float) -> None:
 
 
 def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float = 2.0, timeout_s: float = 90.0,
-                speed="max", home: Home | None = None, mission_s: float | None = None) -> MissionFlight:
+                speed="max", home: Home | None = None, mission_s: float | None = None,
+                log=None) -> MissionFlight:
     """Fly `gates` gates of `track` with the ONNX policy on a `hexsitl sitl` subprocess, then land.
 
     Args:
@@ -430,6 +431,8 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
         mission_s: with a value, fly the mission for at most this many simulated seconds and
             then hold and land whatever the gate count (a weak policy is a result, not an
             error); None waits for `gates` until the flight's timeout.
+        log: a new file for the vehicle's JSON-lines flight log (`hexsitl sitl --log`; its
+            parameters persist beside it as LOG.params.toml); None writes none.
 
     Returns the MissionFlight, its process fields filled (the subprocess is already stopped).
     Raises SitlError when a step times out, is refused, or the vehicle process exits early.
@@ -447,18 +450,20 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
     gs = GroundStation()
     proc = None
     flown: MissionFlight | None = None
-    with tempfile.TemporaryFile("w+") as log:
+    with tempfile.TemporaryFile("w+") as stderr:
         try:
-            proc = launch_vehicle(policy, gs.port, "--home", f"{home.lat!r},{home.lon!r},{home.alt!r}",
-                                  speed=speed_arg, stderr=log)
-            gs.proc, gs.log, gs.deadline = proc, log, t0 + timeout_s
+            extra = ["--home", f"{home.lat!r},{home.lon!r},{home.alt!r}"]
+            if log is not None:
+                extra += ["--log", str(log)]
+            proc = launch_vehicle(policy, gs.port, *extra, speed=speed_arg, stderr=stderr)
+            gs.proc, gs.log, gs.deadline = proc, stderr, t0 + timeout_s
             gs.note(f"started hexsitl sitl (pid {proc.pid}, speed {speed_arg})")
             flown = fly(gs, route, home, gates=gates, takeoff_alt=takeoff_alt, mission_s=mission_s, loop=True)
         finally:
             gs.close()
             if proc is not None:
                 exit_code = stop_vehicle(proc)
-                summary = _last_line(log)
+                summary = _last_line(stderr)
     assert flown is not None and proc is not None  # fly returned, so the vehicle was started
     return dataclasses.replace(flown, wall_seconds=round(time.monotonic() - t0, 3), events=tuple(gs.events),
                                pid=proc.pid, exit_code=exit_code, sitl_summary=summary)
