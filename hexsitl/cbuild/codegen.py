@@ -18,12 +18,13 @@ from __future__ import annotations
 import hashlib
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 
 import casadi as ca
 
 from hexsitl.errors import SimulationError
+from hexsitl.models.dynamics import discrete_step
 
 #: bodies per chunk of the batch loop: one AVX-512 or two AVX2 registers of doubles (measured
 #: best of 8, 16, 32 on the realistic model; see docs/performance.md)
@@ -260,9 +261,5 @@ def step_source(config, n_rotors: int, chunk: int = DEFAULT_CHUNK,
     CasADi's own `discrete_step(config, n)` unrolls the same substeps symbolically, so both run
     the same operations while the C stays small whatever the substep count.
     """
-    from dataclasses import replace
-
-    from hexsitl.models.dynamics import discrete_step
-
     single = replace(config, dt=config.dt / config.substeps, substeps=1)
     return generate(discrete_step(single, n_rotors), chunk, exact, config.substeps)
