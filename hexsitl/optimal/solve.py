@@ -1,0 +1,192 @@
+"""The time-optimal solve of one body on one track: two free-time stages, then the simulator's grid.
+
+1. fixed slow segment times (the straight-line guess's), minimum control effort;
+2. free per-segment times, minimum time (start-up laps + steady lap), warm-started from 1
+   (or from a relative's solution, `warm=`: then stage 1 is skipped unless 2 fails from it);
+3. (config.grid) the flight moved onto the simulator's dt grid, each gate crossing rounded up
+   to a whole step, and re-solved with the simulator's own discrete step (retried with 2 % and
+   5 % more time when the rounding leaves it infeasible).
+Each stage is bounded by IPOPT's iteration and CPU-time limits. Only a flight whose every stage
+ends in Solve_Succeeded is converged; otherwise the result says which stage failed, with IPOPT's
+status, and carries no fitness.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.dynamics import PhysicsConfig, param_vector, state_names
+from hexsitl.models.hover import hover
+from hexsitl.optimal.config import FITNESS_SECONDS, OptimalConfig
+from hexsitl.optimal.gates import gate_passes, tile_steady
+from hexsitl.optimal.grid import GridProblem, crossing_steps
+from hexsitl.optimal.guess import path_length, resample, segment_paths, straight_line
+from hexsitl.optimal.plan import Plan, fitness_env, make_plan, start_state
+from hexsitl.optimal.problem import free_time_problem
+from hexsitl.optimal.result import OptimalResult, Stage, peaks
+from hexsitl.optimal.step import from_command, to_command
+
+#: the guess's spacing (m): a segment gets at least one interval per this much path
+NODE_SPACING = 1.0
+#: the guess stays this far (m) inside the track's bounds
+GUESS_MARGIN = 0.3
+#: the shortest interval (s) of the free-time stages
+MIN_INTERVAL = 1e-3
+#: extra time of the grid stage's retries
+GRID_SLACK = (0.0, 0.02, 0.05)
+
+
+def intervals_for(paths, config: OptimalConfig) -> tuple[int, ...]:
+    """Intervals per segment: nodes_per_gate, or one per NODE_SPACING of the guess's path if more."""
+    return tuple(max(config.nodes_per_gate, math.ceil(path_length(p) / NODE_SPACING)) for p in paths)
+
+
+def _run(solver, name, **kw) -> tuple[Stage, np.ndarray]:
+    start = time.perf_counter()
+    sol = solver(**kw)
+    stats = solver.stats()
+    stage = Stage(name, str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1)),
+                  time.perf_counter() - start)
+    return stage, np.asarray(sol["x"], dtype=float).ravel()
+
+
+def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "paper",
+                  config: OptimalConfig = OptimalConfig(), warm: OptimalResult | None = None) -> OptimalResult:
+    """The minimum-time flight of `airframe` through `track` from the fitness flight's start.
+
+    Raises HoverError for a body that cannot hover (the fitness flight starts in hover).
+    """
+    physics = physics if isinstance(physics, PhysicsConfig) else PhysicsConfig(physics)
+    hv = hover(airframe).require(airframe.name)
+    n, wmax = airframe.n_rotors, airframe.propeller.omega_max
+    plan = make_plan(track, config)
+    x0 = start_state(airframe, track, physics)
+    v_hover = from_command(physics.physics, hv.u)
+    p_body = param_vector(airframe, physics)
+    lo, hi = fitness_env(physics).bounds(track)
+    paths = segment_paths(track, plan, x0[0:3], lo + GUESS_MARGIN, hi - GUESS_MARGIN)
+    intervals = intervals_for(paths, config)
+    h_max = config.substeps * config.max_substep
+    build_start = time.perf_counter()
+    prob = free_time_problem(track, physics, n, wmax, plan, intervals, config)
+    build = time.perf_counter() - build_start
+    X, V, H = straight_line(paths, x0, v_hover, intervals, config.guess_speed, h_max)
+    seg_counts = np.asarray(intervals, dtype=float)
+    time_weights = np.ones(plan.n_segments) / float((seg_counts * H).sum())
+    stages: list[Stage] = []
+    common = {"lbg": prob.lbg, "ubg": prob.ubg}
+
+    def minimum_time(w0):
+        lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_max)
+        par = prob.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
+        stage, w = _run(prob.solver, "minimum time", x0=w0, p=par, lbx=lbx, ubx=ubx, **common)
+        stages.append(stage)
+        return stage, w
+
+    stage = None
+    if warm is not None and warm.warm is not None and warm.warm[3] == intervals:
+        stage, w = minimum_time(prob.scale_in(*warm.warm[:3]))
+    if stage is None or not stage.succeeded:
+        lbx, ubx = prob.bounds(x0, H, H)
+        par = prob.parameters(p_body, 0.0, 1.0, v_hover, time_weights)
+        stage, w = _run(prob.solver, "fixed times, minimum effort", x0=prob.scale_in(X, V, H), p=par,
+                        lbx=lbx, ubx=ubx, **common)
+        stages.append(stage)
+        if stage.succeeded:
+            stage, w = minimum_time(w)
+    base = dict(body=airframe.name, track=track.name, physics=physics.physics.value, laps=config.laps,
+                steady=plan.steady_from is not None)
+    if not stage.succeeded:
+        return _failed(base, stages, build, stage)
+    Xf, Vf, Hf = prob.scale_out(w)
+    warm_data = (Xf, Vf, Hf, intervals)
+    seg_times = seg_counts * Hf
+    if not config.grid:
+        return _free_result(base, stages, build, plan, physics, n, Xf, Vf, Hf, intervals, warm_data)
+    for slack in GRID_SLACK:
+        steps = crossing_steps(seg_times, physics.dt, slack)
+        grid = GridProblem(track, physics, n, wmax, plan, steps, config)
+        build += grid.build_seconds
+        Xg, Vg, _ = resample(Xf, Vf, Hf, intervals, steps)
+        ref = grid.scale_in(Xg, Vg)
+        lbx, ubx = grid.bounds(x0)
+        stage, wg = _run(grid.solver, f"simulator grid (+{100 * slack:.0f} % time)", x0=ref,
+                         p=np.concatenate([p_body, ref]), lbx=lbx, ubx=ubx, lbg=grid.lbg, ubg=grid.ubg)
+        stages.append(stage)
+        if stage.succeeded:
+            break
+    if not stage.succeeded:
+        return _failed(base, stages, build, stage)
+    Xs, Vs = grid.scale_out(wg)
+    t = np.arange(Xs.shape[1]) * physics.dt
+    return _finish(base, stages, build, plan, physics, n, track, t, Xs.T, to_command(physics.physics, Vs).T,
+                   grid.nodes.ends, grid.nodes.steady_start, warm_data)
+
+
+def _failed(base, stages, build, stage: Stage) -> OptimalResult:
+    reason = f"{stage.name}: IPOPT returned {stage.status}"
+    return OptimalResult(**base, converged=False, status=stage.status, reason=reason, stages=tuple(stages),
+                         build_seconds=build, solve_seconds=sum(s.seconds for s in stages))
+
+
+def _lap_times(plan: Plan, t_ends: np.ndarray, steady_start_time: float | None, total: float) -> tuple:
+    g = plan.n_gates
+    laps = [float(t_ends[(i + 1) * g - 1]) for i in range(plan.startup_segments // g)]
+    laps = [laps[0]] + [b - a for a, b in zip(laps, laps[1:])] if laps else []
+    if steady_start_time is not None:
+        laps.append(total - steady_start_time)
+    return tuple(laps)
+
+
+def _finish(base, stages, build, plan, physics, n, track, t, states, commands, ends, steady_start,
+            warm_data) -> OptimalResult:
+    """The converged result on a uniform grid: lap times, fitness by the env's rule, peaks."""
+    dt = float(t[1] - t[0])
+    samples = int(round(FITNESS_SECONDS / dt)) + 1
+    flight = tile_steady(states[:, 0:3], steady_start, samples)
+    lo, hi = fitness_env(physics).bounds(track)
+    passes, _ = gate_passes(track, flight, lo, hi)
+    total = float(t[-1])
+    steady_t = None if steady_start is None else float(t[steady_start])
+    laps = _lap_times(plan, t[np.asarray(ends)], steady_t, total)
+    speed, acc, tilt_max = peaks(physics.physics, t, states)
+    return OptimalResult(**base, converged=True, status=stages[-1].status, reason=None, stages=tuple(stages),
+                         build_seconds=build, solve_seconds=sum(s.seconds for s in stages), dt=dt,
+                         state_names=state_names(physics.physics, n), t=t, states=states, commands=commands,
+                         crossings=np.asarray(ends), steady_start=steady_start, lap_times=laps,
+                         steady_lap_time=laps[-1] if steady_start is not None else None, total_time=total,
+                         fitness=int(passes.size), peak_speed=speed, peak_acceleration=acc, peak_tilt=tilt_max,
+                         warm=warm_data)
+
+
+def _free_result(base, stages, build, plan, physics, n, X, V, H, intervals, warm_data) -> OptimalResult:
+    """A converged free-time result (no grid stage): fitness from the crossing instants."""
+    counts = np.asarray(intervals)
+    dt_nodes = np.repeat(H, counts)
+    t = np.concatenate([[0.0], np.cumsum(dt_nodes)])
+    ends = np.cumsum(counts)
+    steady = None if plan.steady_from is None else int(ends[plan.steady_from - 1])
+    total = float(t[-1])
+    crossing_t = list(t[ends])
+    if steady is not None:
+        lap = total - t[steady]
+        extra = t[ends[plan.steady_from:]] - t[steady]
+        k = 1
+        while t[steady] + k * lap <= FITNESS_SECONDS:
+            crossing_t += list(t[steady] + k * lap + extra)
+            k += 1
+    fitness = int(sum(1 for c in crossing_t if c <= FITNESS_SECONDS + 1e-12))
+    laps = _lap_times(plan, t[ends], None if steady is None else float(t[steady]), total)
+    speed, acc, tilt_max = peaks(physics.physics, t, X.T)
+    return OptimalResult(**base, converged=True, status=stages[-1].status, reason=None, stages=tuple(stages),
+                         build_seconds=build, solve_seconds=sum(s.seconds for s in stages), dt=None,
+                         state_names=state_names(physics.physics, n), t=t, states=X.T,
+                         commands=to_command(physics.physics, V).T, crossings=ends, steady_start=steady,
+                         lap_times=laps,
+                         steady_lap_time=laps[-1] if steady is not None else None, total_time=total,
+                         fitness=fitness, peak_speed=speed, peak_acceleration=acc, peak_tilt=tilt_max,
+                         warm=warm_data)

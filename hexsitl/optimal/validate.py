@@ -1,0 +1,79 @@
+"""Checks of a solved flight in hexsitl's own simulator: replay row by row, and in the racing env.
+
+`replay_errors` steps each row's state with that row's command in a `hexsitl.simulator.Simulator`
+(the compiled C generated from the same CasADi step the grid stage used) and compares with the
+next row. `env_gates` flies the solved commands open loop in the racing env from the fitness
+start and counts the gates by the env itself. `fitness_commands` is the 12 s command sequence
+with the steady lap repeated (for a tracker's reference; open loop it does not hold).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hexsitl.actions import commands_to_actions
+from hexsitl.env.factory import make_core
+from hexsitl.errors import ConfigError
+from hexsitl.models.dynamics import Physics, PhysicsConfig
+from hexsitl.optimal.config import FITNESS_SECONDS
+from hexsitl.optimal.gates import gate_passes, tile_steady
+from hexsitl.optimal.plan import fitness_env
+from hexsitl.optimal.result import OptimalResult
+from hexsitl.simulator import Simulator
+
+
+def _attitude_error(physics: Physics, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(T,) rotation angle (rad) between the attitudes of state rows a and b (T, nx)."""
+    if physics is Physics.PAPER:
+        d = np.abs(a[:, 6:9] - b[:, 6:9])
+        return np.max(np.minimum(d, 2 * np.pi - d), axis=1)
+    qa = a[:, 6:10] / np.linalg.norm(a[:, 6:10], axis=1, keepdims=True)
+    qb = b[:, 6:10] / np.linalg.norm(b[:, 6:10], axis=1, keepdims=True)
+    return 2 * np.arccos(np.clip(np.abs(np.sum(qa * qb, axis=1)), 0.0, 1.0))
+
+
+def replay_errors(result: OptimalResult, airframe, physics: PhysicsConfig) -> tuple[float, float]:
+    """(max position error m, max attitude error rad) of one simulator step from each row against the next."""
+    if result.states is None or result.dt is None:
+        raise ConfigError("only a converged result on the simulator's grid can be replayed")
+    if abs(result.dt - physics.dt) > 1e-12:
+        raise ConfigError(f"the result's grid is {result.dt} s, the physics steps {physics.dt} s")
+    X, U = result.states, result.commands
+    sim = Simulator([airframe] * U.shape[0], physics)
+    nxt = sim.step(np.ascontiguousarray(X[:-1]), np.ascontiguousarray(U))
+    pos = float(np.abs(nxt[:, 0:3] - X[1:, 0:3]).max())
+    att = float(_attitude_error(physics.physics, nxt, X[1:]).max())
+    return pos, att
+
+
+def fitness_commands(result: OptimalResult) -> np.ndarray:
+    """(1200, n) the commands of the 12 s fitness flight: the flight, its steady lap repeated."""
+    steps = int(round(FITNESS_SECONDS / result.dt))
+    U = result.commands
+    steady = result.steady_start
+    # commands tile like states shifted by one: command i leads from row i to row i + 1
+    padded = np.vstack([U, U[-1:]])
+    return tile_steady(padded, steady, steps + 1)[:steps]
+
+
+def env_gates(result: OptimalResult, airframe, track, physics: PhysicsConfig) -> tuple[int, int]:
+    """(gates the racing env counts, gates the env's rule finds in the result's own samples) when the
+    solved flight's commands (start-up laps and one steady lap, not repeated) are flown open loop
+    in the racing env from the fitness start.
+
+    Open loop only over the solved flight: an aggressive flight is unstable, and the solver's
+    constraint residual (~1e-8) grows until a repeated steady lap leaves the track after a few laps.
+    """
+    env = fitness_env(physics)
+    core = make_core(airframe, track, env, n_envs=1, seed=0, backend="numpy")
+    core.reset(0)
+    gates = 0
+    for u in result.commands:
+        out = core.step(commands_to_actions(u[None]))
+        if out.done_idx.size:
+            gates = int(out.ep_gates[0])
+            break
+        gates = int(core.gates[0])
+    lo, hi = env.bounds(track)
+    own, _ = gate_passes(track, result.states[:, 0:3], lo, hi)
+    return gates, int(own.size)

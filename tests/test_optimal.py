@@ -1,0 +1,159 @@
+"""The time-optimal flight's contract: outputs, determinism, refusals, exact replay, no policy above it."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hexsitl.errors import ConfigError, HoverError
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.dynamics import PhysicsConfig, state_names
+from hexsitl.optimal import OptimalConfig, solve_optimal
+from hexsitl.optimal.io import read_trajectory
+from hexsitl.optimal.validate import env_gates, replay_errors
+from hexsitl.tracks import Track
+
+PAPER = PhysicsConfig("paper")
+
+
+@pytest.fixture(scope="module")
+def circle():
+    return Track.load("circle")
+
+
+@pytest.fixture(scope="module")
+def hexacopter():
+    return Airframe.load("hexacopter")
+
+
+@pytest.fixture(scope="module")
+def paper_circle(hexacopter, circle):
+    return solve_optimal(hexacopter, circle, PAPER)
+
+
+def run_cli(args):
+    """(exit status, stdout, stderr) of `python -m hexsitl ARGS` (one-line errors and exit 2 as installed)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "hexsitl", *args], capture_output=True, text=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_converges_and_reports(paper_circle, circle):
+    r = paper_circle
+    assert r.converged and r.status == "Solve_Succeeded" and r.reason is None
+    assert [s.succeeded for s in r.stages] == [True] * len(r.stages)
+    assert r.steady and r.dt == PAPER.dt and r.steady_start is not None
+    # the steady lap is periodic: its last state is its first
+    np.testing.assert_allclose(r.states[-1], r.states[r.steady_start], atol=1e-6)
+    # lap times add up, and the start-up lap (from rest) is the slower one
+    assert sum(r.lap_times) == pytest.approx(r.total_time, abs=1e-9)
+    assert r.lap_times[0] > r.steady_lap_time > 0
+    # the 12 s fitness: the start-up lap's 4 gates, then 4 per steady lap that ends within 12 s (at least)
+    full = math.floor((12.0 - r.lap_times[0]) / r.steady_lap_time + 1e-9)
+    assert 4 + 4 * full <= r.fitness <= 4 + 4 * (full + 1)
+    assert 0 < r.peak_speed < 100 and r.peak_acceleration > 9.81 and 0 < r.peak_tilt < math.pi
+    # commands within [0, 1] and states inside the track's bounds at every sample
+    assert r.commands.min() >= 0.0 and r.commands.max() <= 1.0
+    assert np.all(r.states[:, 0:3] >= np.array(circle.bounds_min)) and np.all(r.states[:, 0:3] <= circle.bounds_max)
+
+
+def test_replays_exactly_in_the_simulator_and_the_env(paper_circle, hexacopter, circle):
+    pos, att = replay_errors(paper_circle, hexacopter, PAPER)
+    # the grid stage steps with the simulator's own step: what is left is IPOPT's constraint residual
+    assert pos < 1e-6 and att < 1e-6
+    env, own = env_gates(paper_circle, hexacopter, circle, PAPER)
+    # the solved flight (start-up lap + steady lap) flown open loop in the racing env: the env counts
+    # the gates the solver's crossings promise (one per segment)
+    assert env == own == len(paper_circle.crossings) == 8
+
+
+def test_deterministic_and_the_nlp_is_built_once(paper_circle, hexacopter, circle):
+    again = solve_optimal(hexacopter, circle, PAPER)
+    assert again.fitness == paper_circle.fitness and again.lap_times == paper_circle.lap_times
+    np.testing.assert_array_equal(again.states, paper_circle.states)
+    np.testing.assert_array_equal(again.commands, paper_circle.commands)
+    assert again.stages[0].iterations == paper_circle.stages[0].iterations
+
+
+def test_warm_start_from_a_parent(paper_circle, hexacopter, circle):
+    genome = hexacopter.genome.copy()
+    genome[0, 0] *= 1.1  # a one-gene mutant: arm 0 10 % longer
+    child = Airframe.from_genome(genome)
+    r = solve_optimal(child, circle, PAPER, warm=paper_circle)
+    assert r.converged and r.stages[0].name == "minimum time"  # stage 1 skipped
+    cold = solve_optimal(child, circle, PAPER)
+    assert cold.converged
+    assert r.total_time == pytest.approx(cold.total_time, rel=0.05)
+
+
+def test_unconverged_solve_has_no_fitness(hexacopter, circle):
+    r = solve_optimal(hexacopter, circle, PAPER, OptimalConfig(max_iter=3))
+    assert not r.converged and r.fitness is None and r.states is None
+    assert r.status == "Maximum_Iterations_Exceeded" and "Maximum_Iterations_Exceeded" in r.reason
+
+
+def test_refuses_a_body_that_cannot_hover(circle):
+    with pytest.raises(HoverError, match="cannot hover"):
+        solve_optimal(Airframe.standard(3), circle, PAPER)
+
+
+def test_config_refuses_nonsense():
+    for bad in ({"laps": 0}, {"laps": 1000}, {"laps": 1.5}, {"nodes_per_gate": 0}, {"max_tilt": 2.0},
+                {"gate_margin": -1.0}):
+        with pytest.raises(ConfigError):
+            OptimalConfig(**bad)
+
+
+def test_cli_out_folder_format(tmp_path):
+    out = tmp_path / "opt"
+    code, stdout, stderr = run_cli(["optimal", "hexacopter", "--track", "circle", "--out", str(out), "--json"])
+    assert code == 0, stderr
+    data = json.loads(stdout)
+    summary = json.loads((out / "optimal.json").read_text())
+    for key in ("fitness", "total_time", "lap_times", "steady_lap_time", "peak_speed", "peak_acceleration",
+                "peak_tilt_deg", "status", "solve_seconds", "build_seconds", "converged"):
+        assert key in summary and summary[key] == data[key]
+    header, rows = read_trajectory(out / "trajectory.csv")
+    assert header == ["t", *state_names("paper", 6), *(f"u{i}" for i in range(1, 7))]
+    assert rows.shape == (data["samples"], 1 + 12 + 6)
+    np.testing.assert_allclose(np.diff(rows[:, 0]), 0.01, atol=1e-12)
+    assert (out / "optimal.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code, _, stderr = run_cli(["optimal", "hexacopter", "--track", "circle", "--out", str(out)])
+    assert code == 2 and len(stderr.strip().splitlines()) == 1  # refuses to replace without --force
+
+
+@pytest.mark.parametrize("args", [
+    ["optimal", "no-such-body", "--track", "circle"],
+    ["optimal", "hexacopter", "--track", "no-such-track"],
+    ["optimal", "hexacopter"],
+    ["optimal", "hexacopter", "--track", "circle", "--laps", "0"],
+    ["optimal", "hexacopter", "--track", "circle", "--laps", "many"],
+])
+def test_cli_refuses_bad_input(args):
+    code, _, stderr = run_cli(args)
+    assert code == 2 and stderr.strip()
+
+
+def test_cli_refuses_a_body_that_cannot_hover(tmp_path):
+    path = Airframe.standard(3).save(tmp_path / "tri.toml")
+    code, _, stderr = run_cli(["optimal", str(path), "--track", "circle"])
+    assert code == 2 and "cannot hover" in stderr and len(stderr.strip().splitlines()) == 1
+
+
+def test_no_policy_above_its_optimum():
+    """The committed test policy, flown by the fitness evaluation, passes at most its body's optimum."""
+    from hexsitl.learning.evaluate import evaluation_config, rollout
+    from hexsitl.policy.onnx import OnnxPolicy
+
+    pol = OnnxPolicy("tests/fixtures/sitl_policy.onnx")
+    physics = pol.physics_config
+    out, _, _ = rollout(pol, pol.airframe, pol.track, evaluation_config(physics))
+    policy_gates = int(out.ep_gates[0])
+    best = solve_optimal(pol.airframe, pol.track, physics)
+    assert best.converged, best.reason
+    assert policy_gates <= best.fitness
