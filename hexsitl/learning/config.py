@@ -129,7 +129,7 @@ class TrainConfig(ConfigFile):
             raise ConfigError("n_envs * n_steps must be at least 2 (one rollout of one env step cannot train PPO)")
         if not _is_int(self.seed) or not 0 <= self.seed < 2**32:
             raise ConfigError(f"seed must be a whole number in [0, 2**32 - 1], got {self.seed!r}")
-        if self.threads != "auto" and not (_is_int(self.threads) and self.threads >= 1):
+        if self.threads != "auto" and not (_is_int(self.threads) and int(self.threads) >= 1):
             raise ConfigError(f"threads must be a whole number >= 1 or 'auto', got {self.threads!r}")
         if not self.net_arch or min(self.net_arch) < 1:
             raise ConfigError(f"net_arch must list positive layer widths, got {list(self.net_arch)}")

@@ -74,6 +74,11 @@ def _best_of_run(folder: Path) -> tuple[np.ndarray, str, int]:
         return record.genome, store.config.propeller, best
 
 
+def _rows(genome) -> tuple:
+    """An (n, 6) genome array as the nested tuples a Design holds."""
+    return tuple(tuple(row) for row in np.asarray(genome, dtype=float).tolist())
+
+
 def resolve_design(spec: str, label: str | None = None) -> Design:
     """A design from "[LABEL=]SOURCE".
 
@@ -93,16 +98,16 @@ def resolve_design(spec: str, label: str | None = None) -> Design:
     if path.is_dir() and store_path(path).is_file():
         genome, propeller, best = _best_of_run(path)
         return Design(label or safe_label(path.resolve().name), f"{path.resolve()} (individual {best})",
-                      genome, propeller)
+                      _rows(genome), propeller)
     if path.is_dir() and (path / layout.AIRFRAME).is_file():
         a = Airframe.load(path / layout.AIRFRAME)
-        return Design(label or safe_label(path.resolve().name), str(path.resolve()), a.genome, a.propeller.name)
+        return Design(label or safe_label(path.resolve().name), str(path.resolve()), _rows(a.genome), a.propeller.name)
     if path.is_dir():
         raise ConfigError(f"design {spec!r}: a folder without {layout.RUN_STORE} or {layout.AIRFRAME}")
     a = Airframe.load(spec)
     if path.is_file():
-        return Design(label or safe_label(path.stem), str(path.resolve()), a.genome, a.propeller.name)
-    return Design(label or safe_label(a.name), spec, a.genome, a.propeller.name)
+        return Design(label or safe_label(path.stem), str(path.resolve()), _rows(a.genome), a.propeller.name)
+    return Design(label or safe_label(a.name), spec, _rows(a.genome), a.propeller.name)
 
 
 def _task_folder(task: str) -> str:
