@@ -1,0 +1,220 @@
+"""3-D replay: the HTML file carries the whole flight (decoded), and a headless Chromium draws gates, body and trail."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import types
+
+import numpy as np
+import pytest
+
+pytest.importorskip("viser")
+
+from hexsitl.cli.main import main  # noqa: E402
+from hexsitl.models.airframe import Airframe  # noqa: E402
+from hexsitl.sitl.flightlog import FlightLog  # noqa: E402
+from hexsitl.ulog_flight import trajectory_to_ulog  # noqa: E402
+from hexsitl.view.evaluation import evaluation_flight  # noqa: E402
+from hexsitl.view.flight import ViewFlight, resample  # noqa: E402
+from hexsitl.view.replay import BODY, GHOST, read_replay, write_replay  # noqa: E402
+from hexsitl.view.scene import spin_arc, thrust_arrows  # noqa: E402
+
+POLICY = "tests/fixtures/sitl_policy.onnx"
+
+
+@pytest.fixture(scope="module")
+def race():
+    """The fixture policy's evaluation flight (circle, 12 s), flown as `hexsitl evaluate` flies it."""
+    return evaluation_flight(POLICY)
+
+
+@pytest.fixture(scope="module")
+def replay(race, tmp_path_factory):
+    path = tmp_path_factory.mktemp("view") / "race.html"
+    f = race.flight
+    optimal = (f.times[::10], f.positions[::10] + np.array([0.0, 0.0, -0.3]))
+    write_replay(f, race.airframe, race.track, path, optimal=optimal, fps=25.0, title="fixture")
+    return path
+
+
+def _body_updates(rec, kind):
+    return [(t, m) for t, m in rec["messages"] if m["type"] == kind and m["name"] == BODY]
+
+
+def test_replay_carries_the_whole_flight(race, replay):
+    f = race.flight
+    assert race.result.steps == len(f.times) == 1200  # the whole 12 s evaluation
+    rec = read_replay(replay)
+    assert rec["durationSeconds"] == pytest.approx(f.duration, abs=1e-9)
+    frames = resample(f, 25.0)
+    assert len(frames) == int(np.ceil(f.duration * 25)) + 1  # one frame per 1/25 s, the last one included
+    times = f.times[frames] - f.times[0]
+    # the recording's clock stops at each frame's flight time and nowhere else
+    np.testing.assert_allclose(sorted({t for t, _ in rec["messages"]}), times, atol=1e-9)
+    # the body's pose at each frame (viser sends a value only when it changes: carry the last one forward)
+    for kind, key, value in (("SetPositionMessage", "position", f.positions[frames]),
+                             ("SetOrientationMessage", "wxyz", f.quaternions[frames])):
+        shown, updates, current = [], iter(_body_updates(rec, kind)), None
+        pending = next(updates, None)
+        initial = [0.0, 0.0, 0.0] if key == "position" else [1.0, 0.0, 0.0, 0.0]
+        for t in times:
+            while pending is not None and pending[0] <= t + 1e-12:
+                current = pending[1][key]
+                pending = next(updates, None)
+            shown.append(initial if current is None else current)
+        np.testing.assert_allclose(shown, value, atol=1e-12)
+    ghost = [m["position"] for _, m in rec["messages"] if m["type"] == "SetPositionMessage" and m["name"] == GHOST]
+    assert len(ghost) > len(frames) * 0.9  # moves with the flight time (still once the optimum has ended)
+    np.testing.assert_allclose(ghost[-1], f.positions[::10][-1] + [0.0, 0.0, -0.3])
+    names = {m.get("name") for _, m in rec["messages"]}
+    assert {f"/track/gate{i}" for i in range(race.track.n_gates)} <= names
+    assert {"/trail", "/track/bounds", f"{BODY}/arms", f"{BODY}/thrust", "/optimal/path"} <= names
+    assert {f"{BODY}/rotor{i}" for i in range(race.airframe.n_rotors)} <= names
+    assert "viser" in replay.read_text()[:2000].lower() and "http://" not in _script_srcs(replay)
+
+
+def _script_srcs(path) -> str:
+    """The src= of every script tag: none may load from the network."""
+    import re
+
+    return " ".join(re.findall(r'<script[^>]*src="([^"]*)"', path.read_text()))
+
+
+def test_the_recorded_attitude_is_the_simulated_one(race):
+    """The evaluation's attitude is rebuilt from observations: check it against a rollout of the core."""
+    from hexsitl.actions import commands_to_actions
+    from hexsitl.env.factory import make_core
+    from hexsitl.env.starts import euler_to_quat
+    from hexsitl.learning.evaluate import evaluation_config, load_policy
+    from hexsitl.observation import kinematics
+
+    policy = load_policy(POLICY)
+    config = evaluation_config(policy.physics_config)
+    core = make_core(race.airframe, race.track, config, n_envs=1, seed=0)
+    obs = core.reset(0)
+    euler = []
+    for _ in range(len(race.flight.times)):
+        euler.append(kinematics(core.states[:1], config.physics.physics)[2][0])
+        obs = core.step(commands_to_actions(policy(obs))).obs
+    e = np.array(euler)
+    assert np.ptp(e[:, 2]) > 3.0  # it flew round the circle
+    q = euler_to_quat(e[:, 0], e[:, 1], e[:, 2])
+    np.testing.assert_allclose(np.abs(np.sum(q * race.flight.quaternions, axis=1)), 1.0, atol=1e-6)
+
+
+def test_body_geometry_from_the_genome():
+    body = Airframe.load("tilted")
+    r, d = np.asarray(body.motor_positions), np.asarray(body.motor_axes)
+    arrows = thrust_arrows(r, d, np.array([0.0, 0.25, 1.0] + [0.49] * (body.n_rotors - 3)))
+    np.testing.assert_allclose(arrows[:, 0], r, atol=1e-6)
+    lengths = np.linalg.norm(arrows[:, 1] - arrows[:, 0], axis=1)
+    np.testing.assert_allclose(lengths[1:3] / lengths[2], [0.5, 1.0], rtol=1e-5)  # sqrt(U)
+    np.testing.assert_allclose((arrows[:, 1] - arrows[:, 0]) / lengths[:, None], d, atol=1e-5)
+    # the spin arc turns about -spin d, right-handed: its sweep's cross product points along -spin d
+    for i in range(body.n_rotors):
+        arc = spin_arc(r[i], d[i], 0.05, body.spin[i])
+        a, b = arc[0, 0] - r[i], arc[4, 0] - r[i]
+        assert np.dot(np.cross(a, b), -body.spin[i] * d[i]) > 0
+
+
+def test_view_command_replays_ulog_and_jsonl_logs(race, tmp_path, capsys):
+    f = race.flight
+    ulg = trajectory_to_ulog(tmp_path / "flight.ulg", f.times, np.hstack([f.positions, np.zeros((len(f.times), 3)),
+                             f.quaternions, np.zeros((len(f.times), 3))]), f.commands, "realistic")
+    out = tmp_path / "from_ulog.html"
+    with pytest.raises(SystemExit) as done:
+        main(["view", str(ulg), "--out", str(out), "--track", "circle", "--json"])
+    assert done.value.code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["source"] == "ulog" and report["frames"] == len(resample(f, 25.0))
+    rec = read_replay(out)
+    assert rec["durationSeconds"] == pytest.approx(f.duration, abs=1e-6)
+    last = _body_updates(rec, "SetPositionMessage")[-1][1]["position"]
+    np.testing.assert_allclose(last, f.positions[-1], atol=1e-5)  # float32 in the log
+
+    # the SITL's JSON-lines log, written by its own writer
+    log = FlightLog(tmp_path / "sitl.jsonl", sample_period=0.1)
+    euler = np.array([[0.1 * np.sin(k), 0.0, 0.05 * k] for k in range(30)])
+    for k in range(30):
+        v = types.SimpleNamespace(time=0.1 * k, mode=types.SimpleNamespace(label="Mission"), armed=True,
+                                  kin=([0.2 * k, 0.0, -1.5], [2.0, 0.0, 0.0], euler[k], None),
+                                  commands=[0.3] * 6, target_seq=1, flying_now=None)
+        log.sample(v)
+    log.event(1.0, "gate 0 (item 1) passed")
+    log.close()
+    flight = ViewFlight.read(tmp_path / "sitl.jsonl")
+    assert len(flight.times) == 30 and flight.labels[0] == "Mission"
+    from hexsitl.env.starts import euler_to_quat
+
+    np.testing.assert_allclose(flight.quaternions, euler_to_quat(*np.round(euler, 4).T), atol=1e-9)
+    with pytest.raises(SystemExit) as done:
+        main(["view", str(tmp_path / "sitl.jsonl"), "--out", str(tmp_path / "j.html")])
+    assert done.value.code == 0
+
+
+def test_view_command_refuses_bad_input(tmp_path, capsys):
+    bad = tmp_path / "x.jsonl"
+    bad.write_text("not json\n")
+    with pytest.raises(SystemExit) as done:
+        main(["view", str(bad), "--out", str(tmp_path / "x.html")])
+    assert done.value.code == 2 and "line 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as done:
+        main(["view", POLICY, "--out", str(tmp_path / "x.png")])
+    assert done.value.code == 2 and ".html" in capsys.readouterr().err
+
+
+# ---- browser tier -------------------------------------------------------------------------------------
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+browser = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on PATH: the browser tier needs Debian's "
+                             "chromium (apt-get install chromium); .ci/run installs it")
+
+
+def screenshot(url: str, out, size=(1000, 650), budget_ms: int = 5000):
+    """A headless Chromium screenshot (software WebGL) as an (H, W, 3) uint8 array."""
+    from PIL import Image
+
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+           f"--virtual-time-budget={budget_ms}", f"--screenshot={out}", f"--window-size={size[0]},{size[1]}",
+           "--hide-scrollbars", url]
+    subprocess.run(cmd, capture_output=True, timeout=300, check=False)
+    assert out.exists(), f"chromium wrote no screenshot: {' '.join(cmd)}"
+    return np.asarray(Image.open(out).convert("RGB"))
+
+
+def colour_masks(img: np.ndarray) -> dict:
+    """Pixels of each drawn thing, by hue (the renderer's lighting and colour space shift exact values)."""
+    from matplotlib.colors import rgb_to_hsv
+
+    hsv = rgb_to_hsv(img / 255.0)
+    h, s, v = hsv[..., 0] * 360, hsv[..., 1], hsv[..., 2]
+    vivid = (s > 0.45) & (v > 0.45)
+    return {"gate": vivid & (h > 25) & (h < 45),
+            "trail": (s > 0.2) & (v > 0.5) & (h > 50) & (h < 215),
+            "cw": vivid & ((h < 12) | (h > 348)),
+            "ccw": vivid & (h > 228) & (h < 252)}
+
+
+@browser
+def test_browser_draws_gates_body_and_trail_and_the_body_moves(replay, race, tmp_path):
+    url = replay.resolve().as_uri()
+    early = screenshot(url + "?t=1.5", tmp_path / "early.png")
+    late = screenshot(url + "?t=6.0", tmp_path / "late.png")
+    centres = []
+    for img in (early, late):
+        m = colour_masks(img[:-45])  # the player's bar at the bottom
+        assert m["gate"].sum() > 3000, "no gate frames drawn"
+        assert m["trail"].sum() > 300, "no trail drawn"
+        body = m["cw"] | m["ccw"]
+        assert m["cw"].sum() > 15 and m["ccw"].sum() > 15, "no rotors drawn"
+        ys, xs = np.nonzero(body)
+        centre = np.array([np.median(xs), np.median(ys)])
+        near = np.hypot(xs - centre[0], ys - centre[1]) < 60
+        assert near.mean() > 0.9  # one compact body (a few blended edge pixels elsewhere at most)
+        centres.append(centre)
+    f = race.flight
+    moved = np.linalg.norm(f.positions[np.searchsorted(f.times, 6.0)] - f.positions[np.searchsorted(f.times, 1.5)])
+    assert moved > 1.0  # the flight itself moved that far
+    assert np.linalg.norm(centres[1] - centres[0]) > 40, "the body did not move between the two times"
