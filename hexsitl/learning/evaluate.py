@@ -19,7 +19,7 @@ from hexsitl.learning import artifacts as art
 from hexsitl.learning.config import TrainConfig
 from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.policy.onnx import OnnxPolicy
-from hexsitl.policy.sb3 import SB3Policy
+from hexsitl.policy.sb3 import SB3Policy, load_model
 
 
 @dataclass(frozen=True)
@@ -53,10 +53,11 @@ class EvalResult:
 def trained_policy(run_dir) -> SB3Policy:
     """The SB3 policy of training folder `run_dir` (TrainingError unless it is a complete one)."""
     run_dir = art.check_run_dir(run_dir)
+    model = load_model(run_dir / art.MODEL)
     path = run_dir / art.NORMALISATION
     if not path.is_file():
         raise TrainingError(f"{run_dir}: not a trained policy folder (missing {art.NORMALISATION})")
-    return SB3Policy(run_dir / art.MODEL, art.Normalisation.load(path), source=run_dir)
+    return SB3Policy(model, art.Normalisation.load(path), source=run_dir)
 
 
 def load_policy(path):

@@ -5,7 +5,7 @@ One home for the concept, below learning, the exporters and the SITL (which impo
 - contract: the ONNX policy contract (input/output names and shapes, the hexsitl.* metadata
   keys) and `PolicyMetadata`, the one metadata type every writer and reader uses;
 - onnx: the ONNX reader (`OnnxPolicy`, `read_metadata`; onnxruntime loaded when a file opens);
-- sb3: the SB3 loader (`SB3Policy`; stable-baselines3 and torch loaded when a model loads).
+- sb3: the SB3 loader (`load_model`, `SB3Policy`; stable-baselines3 and torch loaded when a model loads).
 
 A policy is a plain callable: raw observations (N, 16) -> motor commands (N, n) in [0, 1].
 The package imports only hexsitl's core (observation, actions, errors, models, tracks); the
@@ -16,6 +16,6 @@ from __future__ import annotations
 
 from hexsitl.policy.contract import PolicyMetadata
 from hexsitl.policy.onnx import OnnxPolicy, read_metadata
-from hexsitl.policy.sb3 import SB3Policy
+from hexsitl.policy.sb3 import SB3Policy, load_model
 
-__all__ = ["OnnxPolicy", "PolicyMetadata", "SB3Policy", "read_metadata"]
+__all__ = ["OnnxPolicy", "PolicyMetadata", "SB3Policy", "load_model", "read_metadata"]

@@ -37,24 +37,27 @@ class ObservationNormalisation(Protocol):
     def apply(self, obs: np.ndarray) -> np.ndarray: ...
 
 
+def load_model(model_path):
+    """The PPO model in the zip at `model_path`, on the CPU (TrainingError naming the file if damaged)."""
+    from stable_baselines3 import PPO  # lazy: the "train" extra (torch)
+
+    try:
+        return PPO.load(Path(model_path), device="cpu")
+    except Exception as exc:  # SB3 raises many types for a damaged zip
+        raise TrainingError(f"{model_path}: cannot load the model ({exc})") from None
+
+
 class SB3Policy:
     """The deterministic action of a trained SB3 model with its observation normalisation.
 
     Args:
-        model_path: the PPO model zip.
+        model: a PPO model (`load_model`).
         norm: the normalisation the model observes through (checked against its observation size).
-        source: what to name in errors (default: the model's folder).
+        source: the folder or file to name in errors.
     """
 
-    def __init__(self, model_path, norm: ObservationNormalisation, source=None):
-        from stable_baselines3 import PPO  # lazy: the "train" extra (torch)
-
-        model_path = Path(model_path)
-        self.source = Path(source) if source is not None else model_path.parent
-        try:
-            self.model = PPO.load(model_path, device="cpu")
-        except Exception as exc:  # SB3 raises many types for a damaged zip
-            raise TrainingError(f"{model_path}: cannot load the model ({exc})") from None
+    def __init__(self, model, norm: ObservationNormalisation, source):
+        self.model, self.source = model, Path(source)
         size = self.model.observation_space.shape
         if size != (OBS_SIZE,) or norm.mean.shape != size:
             raise TrainingError(f"{self.source}: the model observes {size} and the normalisation has "
