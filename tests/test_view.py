@@ -218,3 +218,63 @@ def test_browser_draws_gates_body_and_trail_and_the_body_moves(replay, race, tmp
     moved = np.linalg.norm(f.positions[np.searchsorted(f.times, 6.0)] - f.positions[np.searchsorted(f.times, 1.5)])
     assert moved > 1.0  # the flight itself moved that far
     assert np.linalg.norm(centres[1] - centres[0]) > 40, "the body did not move between the two times"
+
+
+# ---- the live view ---------------------------------------------------------------------------------------
+
+def _circle_state(k: int):
+    a = 0.01 * k
+    return (0.01 * k, [1.5 * np.cos(a), 1.5 * np.sin(a), -1.5], [np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])
+
+
+def _wait_for(predicate, what: str):
+    import time
+
+    for _ in range(400):  # a poll, not a timing check: up to 20 s for the view's thread to catch up
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the live view never {what}")
+
+
+def _feed(view, ks):
+    for k in ks:
+        t, p, q = _circle_state(k)
+        view.update(t, p, q, np.full(6, 0.2 + 0.6 * (k % 2)), "Mission", "policy")
+
+
+def test_live_view_shows_the_newest_state():
+    from hexsitl.view.live import LiveView
+
+    track = __import__("hexsitl.tracks", fromlist=["Track"]).Track.load("circle")
+    with LiveView(Airframe.standard(), box=(track.bounds_min, track.bounds_max), rate_hz=20) as view:
+        assert view.url.startswith("http://127.0.0.1:")
+        view.set_gates([(g.position, g.yaw, g.size) for g in track.gates])
+        _feed(view, range(500))
+        _, p, q = _circle_state(499)
+        _wait_for(lambda: np.allclose(view._body.position, p) and np.allclose(view._body.wxyz, q), "drew the state")
+        view.set_gates([(g.position, g.yaw, g.size) for g in track.gates[:2]])
+        _wait_for(lambda: len(view._gate_handles) == 2, "dropped the removed gates")
+        assert view.redraws < 500  # one redraw per period, not one per update
+
+
+@browser
+def test_browser_live_view_draws_and_follows(tmp_path):
+    from hexsitl.tracks import Track
+    from hexsitl.view.live import LiveView
+
+    track = Track.load("circle")
+    with LiveView(Airframe.standard(), box=(track.bounds_min, track.bounds_max)) as view:
+        view.set_gates([(g.position, g.yaw, g.size) for g in track.gates])
+        centres = []
+        for name, ks in (("first", range(0, 150)), ("second", range(150, 320))):
+            _feed(view, ks)
+            _, p, _ = _circle_state(ks[-1])
+            _wait_for(lambda p=p: np.allclose(view._body.position, p) and not view._trail_dirty, "caught up")
+            img = screenshot(view.url, tmp_path / f"{name}.png", budget_ms=4000)
+            m = colour_masks(img)
+            assert m["gate"].sum() > 3000 and m["trail"].sum() > 100
+            ys, xs = np.nonzero(m["cw"] | m["ccw"])
+            assert m["cw"].sum() > 15 and m["ccw"].sum() > 15, "no rotors drawn"
+            centres.append(np.array([np.median(xs), np.median(ys)]))
+        assert np.linalg.norm(centres[1] - centres[0]) > 40, "the live body did not move"
