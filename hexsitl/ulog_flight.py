@@ -15,6 +15,7 @@ longitude and altitude come from the NED position through the home position (`Ho
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,9 +23,12 @@ from pathlib import Path
 import numpy as np
 
 from hexsitl.env.starts import euler_to_quat
-from hexsitl.errors import ConfigError
+from hexsitl.errors import ConfigError, FileFormatError
+from hexsitl.models.airframe import Airframe
 from hexsitl.sitl.battery import Battery, BatteryConfig, BatteryState
 from hexsitl.sitl.geo import Home
+from hexsitl.tomlio import tomllib
+from hexsitl.tracks.track import Track
 from hexsitl.ulog import LogLevel, ULogWriter
 from hexsitl.ulog_topics import (
     MAV_TYPES,
@@ -37,6 +41,9 @@ from hexsitl.ulog_topics import (
 )
 
 _NAN3 = (math.nan,) * 3
+#: info keys (char[]) holding the body (JSON: name, propeller, genome) and the track (its TOML file)
+INFO_AIRFRAME = "hexsitl_airframe"
+INFO_TRACK = "hexsitl_track"
 
 
 @dataclass(frozen=True)
@@ -83,11 +90,14 @@ class FlightLogger:
         sys_name, ver_sw, ver_hw: info fields; utc_start: UTC seconds (Unix) at flight time 0, for
             vehicle_gps_position.time_utc_usec (which Flight Review dates the log by); None: 0.
         flush_period: seconds of flight time between writes to disk (see ULogWriter).
+        airframe, track: written as info (INFO_AIRFRAME, INFO_TRACK), so that a replay of the log
+            draws the right body and gates (`read_body_and_track`).
     """
 
     def __init__(self, path, n_rotors: int, *, home: Home | None = None, parameters: dict | None = None,
                  rate_hz: float = 50.0, sys_name: str = "hexsitl", ver_sw: str = "", ver_hw: str = "SITL",
-                 utc_start: int | None = None, flush_period: float = 0.2, start_us: int = 0):
+                 utc_start: int | None = None, flush_period: float = 0.2, start_us: int = 0,
+                 airframe=None, track=None):
         if not 1 <= int(n_rotors) <= MAX_MOTORS:
             raise ConfigError(f"a ULog flight log holds 1 to {MAX_MOTORS} motors, got {n_rotors}")
         self.n_rotors = int(n_rotors)
@@ -103,6 +113,11 @@ class FlightLogger:
         if ver_sw:
             w.info("ver_sw", ver_sw)
         w.info("time_ref_utc", 0, "int32_t")  # the log's local time is UTC
+        if airframe is not None:
+            w.info(INFO_AIRFRAME, json.dumps({"name": airframe.name, "propeller": airframe.propeller.name,
+                                              "genome": np.asarray(airframe.genome).tolist()}))
+        if track is not None:
+            w.info(INFO_TRACK, track.to_toml())
         for name, value in (parameters or {}).items():
             w.parameter(name, value)
         for topic in TOPICS.values():
@@ -226,7 +241,8 @@ def trajectory_to_ulog(path, times, states, commands, physics: str, *, n_rotors:
                        position_setpoints=None, target_gates=None, gates_passed=None,
                        pilot: Pilot = Pilot.POLICY, nav_state: NavState = NavState.AUTO_MISSION,
                        events=(), home: Home | None = None, parameters: dict | None = None,
-                       rate_hz: float = 0.0, battery: BatteryConfig | None = None) -> Path:
+                       rate_hz: float = 0.0, battery: BatteryConfig | None = None, airframe=None,
+                       track=None) -> Path:
     """Write a simulated flight to a ULog file, with no SITL vehicle.
 
     Args:
@@ -236,6 +252,7 @@ def trajectory_to_ulog(path, times, states, commands, physics: str, *, n_rotors:
         events: (t, text) pairs, logged as strings; parameters: the initial parameters.
         rate_hz: most samples per second (0: every state). battery: the battery model the
             commands drain (default BatteryConfig()); its state goes to battery_status.
+        airframe, track: the body and the track, kept in the log's info (see FlightLogger).
     Returns the path written.
     """
     times = np.asarray(times, float)
@@ -255,7 +272,7 @@ def trajectory_to_ulog(path, times, states, commands, physics: str, *, n_rotors:
     events = sorted(events, key=lambda e: e[0])
     k = 0
     with FlightLogger(path, n_rotors or commands.shape[1], home=home, parameters=parameters,
-                      rate_hz=rate_hz) as log:
+                      rate_hz=rate_hz, airframe=airframe, track=track) as log:
         for i, t in enumerate(times):
             if i:
                 cell.update(commands[i - 1], float(t - times[i - 1]), armed=True)
@@ -272,3 +289,23 @@ def trajectory_to_ulog(path, times, states, commands, physics: str, *, n_rotors:
         for t, text in events[k:]:
             log.event(float(t), str(text))
         return log.path
+
+
+def read_body_and_track(path):
+    """(Airframe | None, Track | None) kept in a ULog's info by FlightLogger (None where absent)."""
+    from pyulog import ULog  # type: ignore[import-untyped]  # the reader, loaded only to read a log
+
+    info = ULog(str(path), parse_header_only=True).msg_info_dict
+    airframe = track = None
+    if INFO_AIRFRAME in info:
+        try:
+            body = json.loads(info[INFO_AIRFRAME])
+            airframe = Airframe.from_genome(np.array(body["genome"], float), body["propeller"], body["name"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise FileFormatError(path, INFO_AIRFRAME, f"not a hexsitl body ({exc})") from None
+    if INFO_TRACK in info:
+        try:
+            track = Track.from_dict(tomllib.loads(info[INFO_TRACK]), source=f"{path} ({INFO_TRACK})")
+        except tomllib.TOMLDecodeError as exc:
+            raise FileFormatError(path, INFO_TRACK, f"not a track file ({exc})") from None
+    return airframe, track

@@ -277,3 +277,19 @@ def test_kill_9_mid_flight_leaves_a_readable_file(tmp_path):
     assert len(ts) >= 200  # written every 0.1 s of flight time: at most ~0.1 s lost before the kill
     np.testing.assert_array_equal(ts, np.arange(len(ts)) * 10000)
     np.testing.assert_allclose(x, np.arange(len(ts)) * 0.01, atol=1e-6)
+
+
+def test_log_keeps_its_body_and_track(tmp_path):
+    from hexsitl.tracks.track import Track
+    from hexsitl.ulog_flight import read_body_and_track
+
+    body, track = Airframe.load("tilted"), Track.load("slalom")  # the largest bundled track
+    with FlightLogger(tmp_path / "b.ulg", body.n_rotors, airframe=body, track=track) as log:
+        log.sample(Sample(0.0, np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3),
+                          np.zeros(body.n_rotors)))
+    got_body, got_track = read_body_and_track(tmp_path / "b.ulg")
+    assert got_body.same_body(body) and got_body.name == body.name
+    assert got_track == track
+    with FlightLogger(tmp_path / "none.ulg", 4) as log:
+        pass
+    assert read_body_and_track(tmp_path / "none.ulg") == (None, None)

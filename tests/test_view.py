@@ -121,16 +121,18 @@ def test_body_geometry_from_the_genome():
 
 def test_view_command_replays_ulog_and_jsonl_logs(race, tmp_path, capsys):
     f = race.flight
-    ulg = trajectory_to_ulog(tmp_path / "flight.ulg", f.times, np.hstack([f.positions, np.zeros((len(f.times), 3)),
-                             f.quaternions, np.zeros((len(f.times), 3))]), f.commands, "realistic")
+    states = np.hstack([f.positions, np.zeros((len(f.times), 3)), f.quaternions, np.zeros((len(f.times), 3))])
+    ulg = trajectory_to_ulog(tmp_path / "flight.ulg", f.times, states, f.commands, "realistic",
+                             airframe=race.airframe, track=race.track)
     out = tmp_path / "from_ulog.html"
-    with pytest.raises(SystemExit) as done:
-        main(["view", str(ulg), "--out", str(out), "--track", "circle", "--json"])
+    with pytest.raises(SystemExit) as done:  # the log names its body and track: no --track needed
+        main(["view", str(ulg), "--out", str(out), "--json"])
     assert done.value.code == 0
     report = json.loads(capsys.readouterr().out)
     assert report["source"] == "ulog" and report["frames"] == len(resample(f, 25.0))
     rec = read_replay(out)
     assert rec["durationSeconds"] == pytest.approx(f.duration, abs=1e-6)
+    assert {f"/track/gate{i}" for i in range(race.track.n_gates)} <= {m.get("name") for _, m in rec["messages"]}
     last = _body_updates(rec, "SetPositionMessage")[-1][1]["position"]
     np.testing.assert_allclose(last, f.positions[-1], atol=1e-5)  # float32 in the log
 
@@ -163,6 +165,28 @@ def test_view_command_refuses_bad_input(tmp_path, capsys):
     with pytest.raises(SystemExit) as done:
         main(["view", POLICY, "--out", str(tmp_path / "x.png")])
     assert done.value.code == 2 and ".html" in capsys.readouterr().err
+
+
+VISER_BLOCKED = """
+import sys
+sys.modules["viser"] = None  # as if the view extra were not installed
+import hexsitl.view, hexsitl.view.flight, hexsitl.view.scene, hexsitl.cli.view_cmd, hexsitl.ulog_flight
+assert "viser" not in [m for m in sys.modules if sys.modules[m] is not None], "viser imported too early"
+from hexsitl.errors import ConfigError
+from hexsitl.view.deps import require_viser
+try:
+    require_viser()
+except ConfigError as exc:
+    print(exc)
+"""
+
+
+def test_viser_loads_only_for_a_view_and_its_absence_names_the_extra():
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", VISER_BLOCKED], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "pip install 'hexsitl[view]'" in done.stdout
 
 
 # ---- browser tier -------------------------------------------------------------------------------------

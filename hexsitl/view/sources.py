@@ -45,8 +45,13 @@ def replay_inputs(source, *, track=None, model=None) -> ReplayInputs:
         return ReplayInputs(ev.flight, ev.airframe, ev.track, title, "run")
     flight = ViewFlight.read(source)
     kind = "ulog" if source.read_bytes()[:4] == b"ULog" else "jsonl"
-    airframe, trk = resolve_inputs(model or "hexacopter", track or "circle")
-    trk = trk if track else None
+    logged_body = logged_track = None
+    if kind == "ulog":
+        from hexsitl.ulog_flight import read_body_and_track
+
+        logged_body, logged_track = read_body_and_track(source)
+    airframe, trk = resolve_inputs(model or logged_body or "hexacopter", track or logged_track or "circle")
+    trk = trk if (track or logged_track) else None
     if flight.commands is not None and flight.commands.shape[1] != airframe.n_rotors:
         raise FileFormatError(source, "motor commands", f"the log commands {flight.commands.shape[1]} motors, "
                               f"the body '{airframe.name}' has {airframe.n_rotors} (pass --model)")
