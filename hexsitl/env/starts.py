@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from hexsitl.env import rng
@@ -10,6 +12,8 @@ from hexsitl.models.dynamics import Physics
 
 # draw indices of the counter-based RNG (shared with the C core)
 D_GATE, D_GATE_PICK, D_POS, D_VEL, D_ATT, D_RATES = 0, 1, 2, 5, 8, 11
+# draw indices of the start extras (hexsitl.env.extras, over either core; the cores never draw them)
+D_REST, D_GATE_SPEED = 32, 33
 
 
 def quat_mul(a, b):
@@ -80,3 +84,41 @@ def start_states(config: EnvConfig, track, env_ids, episodes, seed: int, hover_q
         x[:, 10:13] = rates
         x[:, 13:] = hover_omega if config.hover_start else 0.0
     return x, target
+
+
+def rest_starts(config: EnvConfig, track, env_ids, episodes, seed: int, share: float, hover_quat,
+                hover_omega, nx: int):
+    """Which of envs `env_ids` (M,) at episode `episodes` start as the fitness flight does, and how.
+
+    With probability `share` (draw D_REST) an episode starts at the track's start, at rest and
+    level, without noise: the state `start_states` gives with randomisation off (the fitness
+    flight's start). Returns (mask (M,) bool, states (K, nx) and targets (K,) of the K masked).
+    """
+    env_ids = np.asarray(env_ids, dtype=np.int64)
+    episodes = np.asarray(episodes, dtype=np.int64)
+    mask = rng.uniform(seed, env_ids, episodes, D_REST) < share
+    fixed = config.replace(start=replace(config.start, enabled=False))
+    x, target = start_states(fixed, track, env_ids[mask], episodes[mask], seed, hover_quat[mask],
+                             hover_omega[mask], nx)
+    return mask, x, target
+
+
+def gate_start_speeds(config: EnvConfig, track, env_ids, episodes, seed: int, speed):
+    """Velocities (M, 3) m/s to add to the starts of envs `env_ids` at episode `episodes`.
+
+    An episode that `start_states` started before a random gate (the same draw D_GATE) flies
+    into it: a speed uniform in [low, high] (draw D_GATE_SPEED) along the gate's normal. Other
+    starts (the track's start; randomisation off) get zeros.
+    """
+    env_ids = np.asarray(env_ids, dtype=np.int64)
+    episodes = np.asarray(episodes, dtype=np.int64)
+    out = np.zeros((env_ids.shape[0], 3))
+    if not config.randomise:
+        return out
+    low, high = float(speed[0]), float(speed[1])
+    at_gate = rng.uniform(seed, env_ids, episodes, D_GATE) < config.start.random_gate
+    n_gates = track.gate_positions.shape[0]
+    k = np.minimum((rng.uniform(seed, env_ids, episodes, D_GATE_PICK) * n_gates).astype(np.int64), n_gates - 1)
+    v = low + (high - low) * rng.uniform(seed, env_ids, episodes, D_GATE_SPEED)
+    out[at_gate] = v[at_gate, None] * track.gate_normals[k[at_gate]]
+    return out

@@ -13,6 +13,7 @@ import numpy as np
 from hexsitl.atomic import check_folder_target
 from hexsitl.cpu import resolve_threads
 from hexsitl.env.config import EnvConfig, StartConfig
+from hexsitl.env.extras import Extras, wrap
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.config import TrainConfig
 from hexsitl.models.dynamics import PhysicsConfig
@@ -37,9 +38,18 @@ class TrainResult:
 
 def env_config_for(config: TrainConfig) -> EnvConfig:
     """The EnvConfig a training config implies."""
-    start = StartConfig(enabled=config.start_random, random_gate=float(config.random_gate))
-    return EnvConfig(physics=PhysicsConfig(config.physics), start=start,
+    start = StartConfig(enabled=config.start_random, position=config.start_position,
+                        velocity=config.start_velocity, attitude=config.start_attitude,
+                        rates=config.start_rates, random_gate=float(config.random_gate),
+                        gate_offset=float(config.gate_offset))
+    return EnvConfig(physics=PhysicsConfig(config.physics), start=start, episode_steps=config.episode_steps,
                      bounds_margin=config.bounds_margin)
+
+
+def extras_for(config: TrainConfig) -> Extras:
+    """The training extras (fitness starts at rest, gate-start speeds, gate bonus) of a config."""
+    return Extras(rest_start=float(config.rest_start), gate_speed=config.gate_speed,
+                  gate_bonus=float(config.gate_bonus))
 
 
 class LinearSchedule:
@@ -183,8 +193,8 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     torch.set_num_threads(threads)
     try:
         set_random_seed(config.seed)
-        core = make_core(airframe, track, env_config_for(config), n_envs=config.n_envs,
-                         seed=config.seed, backend=config.backend)
+        core = wrap(make_core(airframe, track, env_config_for(config), n_envs=config.n_envs,
+                              seed=config.seed, backend=config.backend), extras_for(config))
         raw = RaceVecEnv(core)
         venv = VecNormalize(raw, norm_obs=config.normalize_obs, norm_reward=False, clip_obs=10.0,
                             gamma=config.gamma) if config.normalize_obs else raw
@@ -224,7 +234,7 @@ def train(airframe, track, config: TrainConfig, out_dir, progress=None, callback
     steps = int(model.num_timesteps)
     summary = {"steps": steps, "seconds": seconds, "steps_per_second": steps / max(seconds, 1e-9),
                "episodes": len(raw.episodes), "seed": config.seed, "physics": config.physics,
-               "threads": threads}
+               "threads": threads, "recipe": config.recipe}
     if keeper is not None:
         summary["checkpoints"], summary["kept"] = keeper.records, kept
     if warm is not None:

@@ -1,0 +1,187 @@
+"""Optuna study of the training recipe: maximise the worst cell's fitness over tracks, seeds and bodies.
+
+    pip install optuna      # the study's one extra dependency
+    python benchmarks/study_learning.py --storage sqlite:///runs/study/learning.db --study race-4M \\
+        --base race --tracks shuttlerun,slalom,figure8,circle --seeds 0,1 --steps 4000000 --trials 10
+    python benchmarks/study_learning.py --storage sqlite:///runs/study/learning.db --study race-4M --summary
+
+A trial draws PPO's settings, the start distribution, the episode length, the discount, the
+network size and the shaping (`suggest`) on top of the --base recipe, then trains one cell per
+track x body x seed (hexsitl.bench.learning_cells: keep-best, the paper's fitness flight from
+the track's start at rest evaluated every --eval-every steps). Its value is the WORST cell's
+gates at --steps as a fraction of that track's target (circle 54, figure8 45, slalom 40,
+shuttlerun 10): 1.0 means every seed of every track met its target. After each cell the
+running worst is reported, so optuna's median pruner stops a trial whose worst is already below
+the median of earlier trials at the same cell (put the hard tracks first). Every cell's gates
+are stored with the trial (user attribute "cells").
+
+The study lives in the --storage database (SQLite: resumable, and readable with optuna's own
+tools, e.g. `optuna trials --storage ... --study-name ...` or optuna-dashboard). Rerunning the
+command adds --trials more trials; a trial killed mid-way stays RUNNING in the database and is
+not resumed (mark it with `--fail-stale`). --summary prints the trials, the best one and the
+parameter importances (with --plot FILE, a bar chart of them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+from hexsitl.bench.learning_cells import TARGETS, Cell, freeze, gates_at, run_cell
+from hexsitl.learning.recipes import RECIPES
+
+
+def suggest(trial, rollout: int) -> dict:
+    """TrainConfig overrides drawn for `trial` (`rollout` = n_envs x n_steps, which the minibatch divides)."""
+    lr = trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True)
+    width = trial.suggest_categorical("width", [64, 128, 256])
+    depth = trial.suggest_int("depth", 2, 3)
+    minibatches = trial.suggest_categorical("minibatches", [2, 4, 8])
+    speed = trial.suggest_float("gate_speed", 0.0, 4.0)
+    xy = trial.suggest_categorical("bounds_xy", [0.0, 0.5, 1.0, 2.0])
+    return {
+        "learning_rate": lr,
+        "final_learning_rate": lr * trial.suggest_float("lr_decay", 0.03, 1.0, log=True),
+        "gamma": trial.suggest_categorical("gamma", [0.99, 0.995, 0.998, 0.999]),
+        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.98]),
+        "n_epochs": trial.suggest_int("n_epochs", 3, 10),
+        "batch_size": max(2, rollout // minibatches),
+        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+        "ent_coef": trial.suggest_categorical("ent_coef", [0.0, 1e-4, 1e-3, 1e-2]),
+        "net_arch": [width] * depth,
+        "log_std_init": trial.suggest_categorical("log_std_init", [-1.0, -0.5, 0.0]),
+        "hover_bias": trial.suggest_categorical("hover_bias", [False, True]),
+        "rest_start": trial.suggest_float("rest_start", 0.0, 0.5),
+        "random_gate": trial.suggest_float("random_gate", 0.5, 1.0),
+        "gate_speed": [0.0, speed],
+        "bounds_margin": [xy, xy, 4.5],
+        "episode_steps": trial.suggest_categorical("episode_steps", [400, 800, 1200]),
+        "gate_bonus": trial.suggest_float("gate_bonus", 0.0, 2.0),
+        "start_attitude": [math.pi / 9, math.pi / 9,
+                           trial.suggest_categorical("start_yaw", [math.pi / 4, math.pi / 2, math.pi])],
+    }
+
+
+def objective_cells(args) -> list[tuple[str, str, int]]:
+    """(track, body, seed) of every cell of a trial, in order (tracks first to last)."""
+    return [(track, body, int(seed)) for track in args.tracks.split(",") for body in args.bodies.split(",")
+            for seed in args.seeds.split(",")]
+
+
+def make_objective(args, fixed: dict):
+    """The optuna objective of `args` (fixed: overrides every trial takes as they are)."""
+    import optuna
+
+    def objective(trial) -> float:
+        from hexsitl.learning import TrainConfig
+
+        recipe = RECIPES[args.base]
+        rollout = fixed.get("n_envs", recipe["n_envs"]) * fixed.get("n_steps", recipe["n_steps"])
+        overrides = {**suggest(trial, rollout), **fixed}
+        TrainConfig(recipe=args.base, steps=args.steps, **overrides)  # refuse a bad draw before training
+        trial.set_user_attr("overrides", overrides)
+        worst, cells = math.inf, []
+        for i, (track, body, seed) in enumerate(objective_cells(args)):
+            cell = Cell(recipe=args.base, track=track, seed=seed, body=body, physics=args.physics, steps=args.steps,
+                        eval_every=args.eval_every, overrides=freeze(overrides))
+            out = Path(args.runs) / args.study / f"trial{trial.number:04d}" / f"{track}-{Path(body).stem}-seed{seed}"
+            record = run_cell(cell, out, threads=args.threads)
+            gates = gates_at(record, args.steps) or 0
+            cells.append({"track": track, "body": body, "seed": seed, "gates": gates,
+                          "checkpoints": [[c["steps"], c["gates"]] for c in record["checkpoints"]],
+                          "train_gates_per_12s": record["train_gates_per_12s"], "seconds": record["seconds"]})
+            trial.set_user_attr("cells", cells)
+            worst = min(worst, gates / TARGETS.get(track, 1))
+            trial.report(worst, i)
+            if trial.should_prune():
+                raise optuna.TrialPruned()
+        return worst
+
+    return objective
+
+
+def summary(study, plot: str | None) -> None:
+    import optuna
+
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    for t in study.trials:
+        cells = " ".join(f"{c['track'][:4]}{c['seed']}:{c['gates']}" for c in t.user_attrs.get("cells", []))
+        value = "" if t.value is None else f"{t.value:.3f}"
+        print(f"trial {t.number:3d} {t.state.name:8s} {value:>6s}  {cells}")
+    if not done:
+        print("no completed trial yet")
+        return
+    best = study.best_trial
+    print(f"best: trial {best.number}, worst cell {best.value:.3f} of its target; overrides "
+          f"{json.dumps(best.user_attrs.get('overrides'))}")
+    if len(done) >= 3:
+        importances = optuna.importance.get_param_importances(study)
+        print("importance: " + ", ".join(f"{k} {v:.2f}" for k, v in importances.items()))
+        if plot:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            from optuna.visualization.matplotlib import plot_param_importances
+
+            ax = plot_param_importances(study)
+            ax.figure.savefig(plot, dpi=120, bbox_inches="tight")
+            print(f"wrote {plot}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--storage", default="sqlite:///runs/study/learning.db")
+    ap.add_argument("--study", default="race-4M", help="study name in the storage")
+    ap.add_argument("--base", default="race", help="recipe the trials' draws override")
+    ap.add_argument("--tracks", default="shuttlerun,slalom,figure8,circle")
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--bodies", default="hexacopter")
+    ap.add_argument("--physics", default="paper", choices=["paper", "realistic"])
+    ap.add_argument("--steps", type=int, default=4_000_000, help="env-step budget of every cell")
+    ap.add_argument("--eval-every", type=int, default=1_000_000)
+    ap.add_argument("--trials", type=int, default=1, help="trials to add in this run")
+    ap.add_argument("--fix", action="append", default=[], help="override every trial takes: field=JSON value")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--runs", default="runs/study", help="where the trained folders go")
+    ap.add_argument("--summary", action="store_true", help="print the study and exit")
+    ap.add_argument("--plot", default=None, help="with --summary: parameter importances figure (PNG)")
+    ap.add_argument("--fail-stale", action="store_true", help="mark RUNNING trials (killed runs) as FAIL first")
+    args = ap.parse_args(argv)
+    try:
+        import optuna
+    except ImportError:
+        print("the study needs optuna: pip install optuna", file=sys.stderr)
+        return 2
+    if args.storage.startswith("sqlite:///"):
+        Path(args.storage[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+    pruner = optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
+    study = optuna.create_study(study_name=args.study, storage=args.storage, direction="maximize",
+                                pruner=pruner, load_if_exists=True)
+    # seeded by the trials so far: reproducible, and a resumed study does not redraw its first trials
+    study = optuna.create_study(study_name=args.study, storage=args.storage, direction="maximize",
+                                sampler=optuna.samplers.TPESampler(seed=len(study.trials)), pruner=pruner,
+                                load_if_exists=True)
+    if args.summary:
+        summary(study, args.plot)
+        return 0
+    if args.fail_stale:
+        for t in study.trials:
+            if t.state == optuna.trial.TrialState.RUNNING:
+                study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+    fixed = {}
+    for kv in args.fix:
+        k, v = kv.split("=", 1)
+        fixed[k] = json.loads(v)
+    study.set_user_attr("setup", {k: v for k, v in vars(args).items() if k not in ("trials", "summary", "plot")})
+    study.optimize(make_objective(args, fixed), n_trials=args.trials)
+    summary(study, None)
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    sys.exit(main())

@@ -1,0 +1,215 @@
+"""Training recipes: the paper recipe is today's training, recipes select and round-trip everywhere,
+the training extras do what they say on both env cores, and the grid and study scripts run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from env_backends import BACKENDS
+
+from hexsitl.bench.learning_cells import Cell, gates_at, run_cell, score, table, worst_over_median
+from hexsitl.cli.main import cli
+from hexsitl.env.config import EnvConfig, StartConfig
+from hexsitl.env.extras import Extras, ExtrasCore, wrap
+from hexsitl.env.factory import make_core
+from hexsitl.errors import ConfigError
+from hexsitl.evolution.config import EvolutionConfig
+from hexsitl.learning import TrainConfig
+from hexsitl.learning import artifacts as art
+from hexsitl.learning.evaluate import evaluation_config
+from hexsitl.learning.recipes import RECIPES, RUN_FIELDS
+from hexsitl.learning.train import env_config_for, extras_for
+from hexsitl.reports.compare_config import CompareConfig, resolve_design
+from hexsitl.tracks import Track
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+TINY = dict(n_envs=16, n_steps=64, batch_size=256, n_epochs=1)
+
+#: hexsitl 0.2.0's TrainConfig defaults, the training every result so far was made with
+TODAY = {"n_envs": 512, "n_steps": 64, "batch_size": 8192, "n_epochs": 5, "learning_rate": 1e-3,
+         "final_learning_rate": 1e-4, "gamma": 0.999, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
+         "vf_coef": 0.5, "max_grad_norm": 0.5, "net_arch": (64, 64, 64), "log_std_init": 0.0, "hover_bias": False,
+         "normalize_obs": True, "start_random": True, "random_gate": 1.0, "bounds_margin": (2.0, 2.0, 4.5),
+         "keep_best_every": None}
+
+
+def test_the_paper_recipe_is_todays_training_and_the_env_it_implies():
+    cfg = TrainConfig()
+    assert cfg.recipe == "paper" and cfg.recipe_changes() == {}
+    assert {k: getattr(cfg, k) for k in TODAY} == TODAY
+    # the env of the paper recipe is the env every training had: StartConfig's and EnvConfig's defaults
+    env = env_config_for(cfg.replace(physics="paper"))
+    assert env == EnvConfig(physics="paper", start=StartConfig(enabled=True), bounds_margin=(2.0, 2.0, 4.5))
+    assert not extras_for(cfg).active
+
+
+def test_every_field_is_the_runs_own_or_set_by_every_recipe():
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    for recipe in RECIPES.values():
+        assert set(recipe.settings) | set(RUN_FIELDS) == fields, recipe.name
+        assert not set(recipe.settings) & set(RUN_FIELDS)
+        TrainConfig(recipe=recipe.name)  # each recipe is a valid config
+
+
+def test_a_recipe_gives_its_values_and_given_fields_override_them():
+    race = RECIPES["race"]
+    cfg = TrainConfig(recipe="race", n_epochs=7, seed=3)
+    assert cfg.n_epochs == 7 and cfg.seed == 3
+    assert cfg.rest_start == race["rest_start"] > 0 and cfg.keep_best_every == race["keep_best_every"]
+    assert cfg.recipe_changes() == {"n_epochs": 7}
+    # replacing the recipe brings the new recipe's values; the run's own fields stay
+    back = cfg.replace(recipe="paper")
+    assert back.n_epochs == 5 and back.rest_start == 0.0 and back.seed == 3 and back.recipe_changes() == {}
+    assert cfg.replace(seed=4).n_epochs == 7  # other replacements keep the values
+    with pytest.raises(ConfigError, match="unknown recipe 'fast'; known: paper, race"):
+        TrainConfig(recipe="fast")
+    with pytest.raises(ConfigError, match="rest_start"):
+        TrainConfig(rest_start=1.5)
+    with pytest.raises(ConfigError, match="gate_speed"):
+        TrainConfig(gate_speed=(2.0, 1.0))
+
+
+def test_configs_round_trip_and_a_file_without_a_recipe_is_paper(tmp_path):
+    cfg = TrainConfig(recipe="race", steps=4096, n_epochs=7, gate_speed=(0.5, 2.0), keep_best_every=None)
+    cfg.save(tmp_path / "race.toml")
+    assert TrainConfig.load(tmp_path / "race.toml") == cfg
+    # a config.toml written before recipes (every field of the time, no recipe, no new field)
+    old = {k: v for k, v in TrainConfig(steps=4096, seed=2).to_dict().items()
+           if k in TODAY or k in ("steps", "seed", "physics", "threads", "backend")}
+    (tmp_path / "old.toml").write_text(TrainConfig.HEADER + "\n".join(
+        f"{k} = {json.dumps(list(v) if isinstance(v, tuple) else v)}" for k, v in old.items() if v is not None))
+    loaded = TrainConfig.load(tmp_path / "old.toml")
+    assert loaded.recipe == "paper" and loaded == TrainConfig(steps=4096, seed=2)
+
+
+def test_evolution_and_comparison_select_a_recipe_through_train_options(tmp_path):
+    evo = EvolutionConfig(train_options={"recipe": "race", "n_epochs": 3})
+    evo.save(tmp_path / "evo.toml")
+    assert EvolutionConfig.load(tmp_path / "evo.toml") == evo
+    trained = TrainConfig(steps=evo.steps, seed=0, physics=evo.physics, threads=evo.threads, **evo.train_options_dict)
+    assert trained.recipe == "race" and trained.rest_start == RECIPES["race"]["rest_start"] and trained.n_epochs == 3
+    assert TrainConfig(**dict(EvolutionConfig().train_options)).recipe == "paper"  # no recipe: paper
+    cmp = CompareConfig(designs=(resolve_design("hexacopter"),), train_options={"recipe": "race"})
+    cmp.save(tmp_path / "cmp.toml")
+    assert CompareConfig.load(tmp_path / "cmp.toml") == cmp
+    assert dict(cmp.evolution_config("circle").train_options) == {"recipe": "race"}
+
+
+def test_hexsitl_train_recipe_option(tmp_path):
+    args = ["train", "--steps", "2048", "--n-envs", "16", "--n-steps", "64", "--batch-size", "256", "--epochs",
+            "1", "--threads", "1", "--no-progress", "--json", "--recipe", "race", "--out", str(tmp_path / "r")]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output)["recipe"] == "race"
+    cfg = TrainConfig.load(tmp_path / "r" / art.CONFIG)
+    assert cfg.recipe == "race" and cfg.recipe_changes() == {"n_envs": 16, "batch_size": 256, "n_epochs": 1}
+    summary = json.loads((tmp_path / "r" / art.SUMMARY).read_text())
+    assert summary["recipe"] == "race" and len(summary["checkpoints"]) == 1  # race keeps the best
+    res = CliRunner().invoke(cli, args[:-4] + ["--recipe", "fast", "--out", str(tmp_path / "f")])
+    assert res.exit_code == 2 and "fast" in res.output
+
+
+# ---- the training extras ---------------------------------------------------------------------------
+def _core(backend, extras: Extras, n=64, track="shuttlerun", physics="paper"):
+    config = EnvConfig(physics=physics, start=StartConfig(enabled=True, random_gate=0.5))
+    return wrap(make_core("hexacopter", track, config, n_envs=n, seed=5, backend=backend), extras)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_no_extras_is_the_core_itself(backend):
+    core = _core(backend, Extras())
+    assert not isinstance(core, ExtrasCore) and type(core).__name__.endswith("RaceCore")
+
+
+@pytest.mark.parametrize("physics", ["paper", "realistic"])
+def test_rest_starts_are_the_fitness_flights_start(physics):
+    core = _core("numpy", Extras(rest_start=1.0), physics=physics)
+    fitness = make_core("hexacopter", "shuttlerun", evaluation_config(physics), n_envs=1, seed=0)
+    fitness.reset(0)
+    np.testing.assert_array_equal(core.states, np.repeat(fitness.states, 64, axis=0))
+    assert np.all(core.target == 0)
+    np.testing.assert_array_equal(core.d_prev, np.full(64, fitness.d_prev[0]))
+    np.testing.assert_array_equal(core.observe(), np.repeat(fitness.observe(), 64, axis=0))
+    # about the share asked for, redrawn every episode
+    half = _core("numpy", Extras(rest_start=0.5), n=2000)
+    at_rest = np.all(half.states[:, 3:6] == 0, axis=1)
+    assert 0.45 < at_rest.mean() < 0.55
+
+
+def test_gate_starts_fly_into_their_gate_at_the_speed_asked():
+    base, fast = _core("numpy", Extras(), n=400), _core("numpy", Extras(gate_speed=(2.0, 3.0)), n=400)
+    dv = fast.states[:, 3:6] - base.states[:, 3:6]
+    np.testing.assert_array_equal(fast.states[:, 0:3], base.states[:, 0:3])
+    moved = np.any(dv != 0, axis=1)
+    track = Track.load("shuttlerun")
+    at_gate = np.linalg.norm(base.states[:, 0:2] - np.asarray(track.start_position)[:2], axis=1) > 0.5
+    np.testing.assert_array_equal(moved, at_gate)  # only the random-gate starts (about half)
+    speed = np.linalg.norm(dv[moved], axis=1)
+    assert speed.min() >= 2.0 and speed.max() <= 3.0
+    normals = track.gate_normals[base.target[moved]]
+    np.testing.assert_allclose(dv[moved], speed[:, None] * normals, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gate_bonus_adds_its_reward_per_gate_and_both_cores_agree(backend):
+    """Hover-ish random actions for 300 steps: the bonus is the only reward difference, per gate passed."""
+    extras = Extras(rest_start=0.3, gate_speed=(0.0, 3.0), gate_bonus=2.0)
+    plain, shaped = _core(backend, Extras(rest_start=0.3, gate_speed=(0.0, 3.0))), _core(backend, extras)
+    reference = _core("numpy", extras)
+    rng = np.random.default_rng(1)
+    passed_total = 0
+    for _ in range(300):
+        a = rng.uniform(-0.2, 0.6, (64, 6))
+        gates = np.array(plain.gates)
+        p, s, r = plain.step(a), shaped.step(a), reference.step(a)
+        after = np.array(plain.gates)
+        after[p.done_idx] = p.ep_gates
+        np.testing.assert_array_equal(s.reward - p.reward, 2.0 * (after - gates))
+        np.testing.assert_array_equal(s.reward, r.reward)
+        np.testing.assert_array_equal(s.obs, r.obs)
+        np.testing.assert_array_equal(s.ep_return, p.ep_return)  # the recorded return stays the paper's
+        passed_total += int((after - gates).sum())
+    assert passed_total > 0
+
+
+# ---- the grid and the study ---------------------------------------------------------------------
+def test_a_grid_cell_records_keep_best_gates_per_budget(tmp_path):
+    cell = Cell(recipe="paper", track="shuttlerun", seed=0, steps=4096, eval_every=2048,
+                overrides=tuple(sorted(TINY.items())))
+    rec = run_cell(cell, tmp_path / "cell")
+    assert [c["steps"] for c in rec["checkpoints"]] == [2048, 4096] and rec["rollout"] == 1024
+    assert gates_at(rec, 2048) == rec["checkpoints"][0]["gates"]
+    assert gates_at(rec, 4096) == max(c["gates"] for c in rec["checkpoints"]) and gates_at(rec, 8192) is None
+    assert score([rec], 4096) == gates_at(rec, 4096) / 10
+    assert worst_over_median([30, 40, 50]) == 0.75 and worst_over_median([0, 0]) is None
+    text = table([rec], (2048, 4096))
+    assert "| paper+batch_size=256" in text and "worst (worst/median)" in text
+
+
+def test_study_objective_runs_and_resumes_from_its_database(tmp_path):
+    pytest.importorskip("optuna")
+    args = [sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", f"sqlite:///{tmp_path}/s.db",
+            "--study", "smoke", "--tracks", "shuttlerun", "--seeds", "0", "--steps", "2048", "--eval-every",
+            "1024", "--runs", str(tmp_path / "runs")] + [f"--fix={k}={v}" for k, v in TINY.items() if k != "batch_size"]
+    for _ in range(2):
+        res = subprocess.run(args, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+    import optuna
+
+    study = optuna.load_study(study_name="smoke", storage=f"sqlite:///{tmp_path}/s.db")
+    assert [t.state.name for t in study.trials] == ["COMPLETE", "COMPLETE"]
+    for t in study.trials:
+        (cell,) = t.user_attrs["cells"]
+        assert cell["track"] == "shuttlerun" and t.value == cell["gates"] / 10
+        assert [s for s, _ in cell["checkpoints"]] == [1024, 2048]
+        assert t.user_attrs["overrides"]["n_envs"] == 16
+    assert study.trials[0].params != study.trials[1].params  # the resumed run drew a new trial
+    assert math.isfinite(study.best_value)
