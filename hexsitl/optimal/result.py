@@ -12,20 +12,28 @@ from hexsitl.models.dynamics import Physics
 
 @dataclass(frozen=True, eq=False)
 class Stage:
-    """One IPOPT solve: its name, IPOPT's return status, iterations and CPU-side wall time (s)."""
+    """One IPOPT solve: its name, IPOPT's return status, iterations, wall time and process CPU time (s)."""
 
     name: str
     status: str
     iterations: int
     seconds: float
+    cpu_seconds: float
 
     @property
     def succeeded(self) -> bool:
+        """IPOPT converged to its tolerance (Solve_Succeeded)."""
         return self.status == "Solve_Succeeded"
+
+    @property
+    def acceptable(self) -> bool:
+        """Converged to tolerance or to IPOPT's relaxed acceptable level."""
+        return self.succeeded or self.status == "Solved_To_Acceptable_Level"
 
     def to_dict(self) -> dict:
         return {"name": self.name, "status": self.status, "iterations": self.iterations,
-                "seconds": round(self.seconds, 4)}
+                "seconds": round(self.seconds, 4),
+                "cpu_seconds": round(self.cpu_seconds, 4)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,12 +43,15 @@ class OptimalResult:
     Attributes:
         body, track, physics: what was solved (names; physics "paper" | "realistic").
         laps: start-up laps; steady: whether a periodic steady lap ends the flight.
-        converged: every stage reached IPOPT's Solve_Succeeded (never True for an unconverged iterate).
+        converged: the final stage reached IPOPT's Solve_Succeeded, the stages before it at least
+            IPOPT's acceptable level (they only shape its start and its times); never True for
+            an unconverged iterate.
         status: IPOPT's return status of the stage that decided (the last one, or the failing one).
         reason: why there is no optimum (None when converged).
         stages: the IPOPT solves in order (retries included).
         build_seconds: NLP construction (free-time NLP, 0 when cached; grid NLP); solve_seconds:
-            the IPOPT solves.
+            the IPOPT solves (wall time); solve_cpu_seconds: their process CPU time (what a
+            shared machine's load does not inflate).
         dt: the sample period of `t`/`states`/`commands` (the simulator's dt on the grid stage).
         t (T + 1,) s; states (T + 1, nx) in the simulator's state order (`state_names`); commands
             (T, n) U in [0, 1], command i held from t[i] to t[i + 1].
@@ -96,6 +107,7 @@ class OptimalResult:
             "peak_speed": r(self.peak_speed, 3), "peak_acceleration": r(self.peak_acceleration, 3),
             "peak_tilt_deg": None if self.peak_tilt is None else round(math.degrees(self.peak_tilt), 2),
             "build_seconds": r(self.build_seconds, 3), "solve_seconds": r(self.solve_seconds, 3),
+            "solve_cpu_seconds": r(sum(s.cpu_seconds for s in self.stages), 3),
             "dt": self.dt, "samples": None if self.t is None else int(self.t.size),
             "stages": [s.to_dict() for s in self.stages],
         }

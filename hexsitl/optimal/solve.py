@@ -3,11 +3,14 @@
 1. fixed slow segment times (the straight-line guess's), minimum control effort;
 2. free per-segment times, minimum time (start-up laps + steady lap), warm-started from 1
    (or from a relative's solution, `warm=`: then stage 1 is skipped unless 2 fails from it);
+   resumed with a halved interval bound (twice at most) when it ends with a segment on that
+   bound, a slow stationary point that realistic physics' long intervals admit;
 3. (config.grid) the flight moved onto the simulator's dt grid, each gate crossing rounded up
    to a whole step, and re-solved with the simulator's own discrete step (retried with 2 % and
    5 % more time when the rounding leaves it infeasible).
-Each stage is bounded by IPOPT's iteration and CPU-time limits. Only a flight whose every stage
-ends in Solve_Succeeded is converged; otherwise the result says which stage failed, with IPOPT's
+Each stage is bounded by IPOPT's iteration and CPU-time limits. A flight is converged when its
+final stage ends in Solve_Succeeded and the stages before it at least at IPOPT's acceptable
+level; otherwise the result says which stage failed, with IPOPT's
 status, and carries no fitness.
 """
 
@@ -36,6 +39,11 @@ NODE_SPACING = 1.0
 GUESS_MARGIN = 0.3
 #: the shortest interval (s) of the free-time stages
 MIN_INTERVAL = 1e-3
+#: weight of the flight's time relative to the guess's in stage 2's objective: large, so that IPOPT's
+#: scaled stopping test (which divides by the multipliers' size) cannot pass at a slow point
+TIME_WEIGHT = 100.0
+#: how often stage 2 is resumed with a halved interval bound when it ends on that bound
+SLOW_RETRIES = 2
 #: extra time of the grid stage's retries
 GRID_SLACK = (0.0, 0.02, 0.05)
 
@@ -46,11 +54,11 @@ def intervals_for(paths, config: OptimalConfig) -> tuple[int, ...]:
 
 
 def _run(solver, name, **kw) -> tuple[Stage, np.ndarray]:
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     sol = solver(**kw)
     stats = solver.stats()
     stage = Stage(name, str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1)),
-                  time.perf_counter() - start)
+                  time.perf_counter() - start, time.process_time() - cpu)
     return stage, np.asarray(sol["x"], dtype=float).ravel()
 
 
@@ -76,31 +84,39 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     build = time.perf_counter() - build_start
     X, V, H = straight_line(paths, x0, v_hover, intervals, config.guess_speed, h_max)
     seg_counts = np.asarray(intervals, dtype=float)
-    time_weights = np.ones(plan.n_segments) / float((seg_counts * H).sum())
+    time_weights = np.full(plan.n_segments, TIME_WEIGHT / float((seg_counts * H).sum()))
     stages: list[Stage] = []
     common = {"lbg": prob.lbg, "ubg": prob.ubg}
 
     def minimum_time(w0):
-        lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_max)
-        par = prob.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
-        stage, w = _run(prob.solver, "minimum time", x0=w0, p=par, lbx=lbx, ubx=ubx, **common)
-        stages.append(stage)
+        """Stage 2; a solve that ends with a segment at the interval's upper bound (a slow stationary
+        point that long intervals admit, seen in realistic physics) is resumed with the bound halved."""
+        h_hi = h_max
+        for _ in range(1 + SLOW_RETRIES):
+            lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_hi)
+            par = prob.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
+            name = "minimum time" if h_hi == h_max else f"minimum time (intervals <= {h_hi:.3g} s)"
+            stage, w = _run(prob.solver, name, x0=w0, p=par, lbx=lbx, ubx=ubx, **common)
+            stages.append(stage)
+            if not stage.acceptable or prob.scale_out(w)[2].max() < h_hi * (1 - 1e-3):
+                break
+            w0, h_hi = w, h_hi / 2
         return stage, w
 
     stage = None
     if warm is not None and warm.warm is not None and warm.warm[3] == intervals:
         stage, w = minimum_time(prob.scale_in(*warm.warm[:3]))
-    if stage is None or not stage.succeeded:
+    if stage is None or not stage.acceptable:
         lbx, ubx = prob.bounds(x0, H, H)
         par = prob.parameters(p_body, 0.0, 1.0, v_hover, time_weights)
         stage, w = _run(prob.solver, "fixed times, minimum effort", x0=prob.scale_in(X, V, H), p=par,
                         lbx=lbx, ubx=ubx, **common)
         stages.append(stage)
-        if stage.succeeded:
+        if stage.acceptable:
             stage, w = minimum_time(w)
     base = dict(body=airframe.name, track=track.name, physics=physics.physics.value, laps=config.laps,
                 steady=plan.steady_from is not None)
-    if not stage.succeeded:
+    if not stage.acceptable or (not config.grid and not stage.succeeded):
         return _failed(base, stages, build, stage)
     Xf, Vf, Hf = prob.scale_out(w)
     warm_data = (Xf, Vf, Hf, intervals)
