@@ -156,6 +156,15 @@ def test_view_command_replays_ulog_and_jsonl_logs(race, tmp_path, capsys):
     assert done.value.code == 0
 
 
+def test_replay_run_is_the_evaluation_flight(tmp_path, race):
+    from hexsitl.view import replay_run
+
+    rec = read_replay(replay_run(POLICY, tmp_path / "run.html"))
+    assert rec["durationSeconds"] == pytest.approx(race.flight.duration, abs=1e-9)
+    last = _body_updates(rec, "SetPositionMessage")[-1][1]["position"]
+    np.testing.assert_allclose(last, race.flight.positions[-1])
+
+
 def test_view_command_refuses_bad_input(tmp_path, capsys):
     bad = tmp_path / "x.jsonl"
     bad.write_text("not json\n")
@@ -196,7 +205,7 @@ browser = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on PATH: the 
                              "chromium (apt-get install chromium); .ci/run installs it")
 
 
-def screenshot(url: str, out, size=(1000, 650), budget_ms: int = 5000):
+def screenshot(url: str, out, size=(800, 520), budget_ms: int = 5000):
     """A headless Chromium screenshot (software WebGL) as an (H, W, 3) uint8 array."""
     from PIL import Image
 
@@ -229,19 +238,19 @@ def test_browser_draws_gates_body_and_trail_and_the_body_moves(replay, race, tmp
     centres = []
     for img in (early, late):
         m = colour_masks(img[:-45])  # the player's bar at the bottom
-        assert m["gate"].sum() > 3000, "no gate frames drawn"
+        assert m["gate"].sum() > 2000, "no gate frames drawn"
         assert m["trail"].sum() > 300, "no trail drawn"
         body = m["cw"] | m["ccw"]
         assert m["cw"].sum() > 15 and m["ccw"].sum() > 15, "no rotors drawn"
         ys, xs = np.nonzero(body)
         centre = np.array([np.median(xs), np.median(ys)])
-        near = np.hypot(xs - centre[0], ys - centre[1]) < 60
+        near = np.hypot(xs - centre[0], ys - centre[1]) < 50
         assert near.mean() > 0.9  # one compact body (a few blended edge pixels elsewhere at most)
         centres.append(centre)
     f = race.flight
     moved = np.linalg.norm(f.positions[np.searchsorted(f.times, 6.0)] - f.positions[np.searchsorted(f.times, 1.5)])
     assert moved > 1.0  # the flight itself moved that far
-    assert np.linalg.norm(centres[1] - centres[0]) > 40, "the body did not move between the two times"
+    assert np.linalg.norm(centres[1] - centres[0]) > 30, "the body did not move between the two times"
 
 
 # ---- the live view ---------------------------------------------------------------------------------------
@@ -297,8 +306,8 @@ def test_browser_live_view_draws_and_follows(tmp_path):
             _wait_for(lambda p=p: np.allclose(view._body.position, p) and not view._trail_dirty, "caught up")
             img = screenshot(view.url, tmp_path / f"{name}.png", budget_ms=4000)
             m = colour_masks(img)
-            assert m["gate"].sum() > 3000 and m["trail"].sum() > 100
+            assert m["gate"].sum() > 2000 and m["trail"].sum() > 100
             ys, xs = np.nonzero(m["cw"] | m["ccw"])
             assert m["cw"].sum() > 15 and m["ccw"].sum() > 15, "no rotors drawn"
             centres.append(np.array([np.median(xs), np.median(ys)]))
-        assert np.linalg.norm(centres[1] - centres[0]) > 40, "the live body did not move"
+        assert np.linalg.norm(centres[1] - centres[0]) > 30, "the live body did not move"

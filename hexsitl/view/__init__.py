@@ -2,7 +2,8 @@
 
 Modules: flight (`ViewFlight`: what is drawn, from states, a ULog or the SITL's JSON log), scene
 (gates, bounds, the body from its genome, trails), replay (`write_replay`, `read_replay`),
-evaluation (`evaluation_flight`: a run's evaluation flight, recorded), live (`LiveView`).
+evaluation (`evaluation_flight`: a run's evaluation flight, recorded), sources (what `hexsitl view`
+replays; `replay_run` for `evaluate --html` and the demo), live (`LiveView`).
 viser loads only when a view is built (`hexsitl.view.deps`); importing this package costs nothing.
 """
 
@@ -16,6 +17,7 @@ _LAZY = {
     "read_replay": "hexsitl.view.replay:read_replay",
     "evaluation_flight": "hexsitl.view.evaluation:evaluation_flight",
     "LiveView": "hexsitl.view.live:LiveView",
+    "replay_run": "hexsitl.view.sources:replay_run",
 }
 
 __all__ = sorted(_LAZY)

@@ -76,3 +76,13 @@ def read_optimal(path) -> tuple[np.ndarray, np.ndarray]:
     if t.ndim != 1 or p.shape != (len(t), 3) or len(t) < 2:
         raise FileFormatError(path, None, "a trajectory needs K >= 2 times and (K, 3) positions")
     return t, p
+
+
+def replay_run(run, out, *, track=None, model=None, optimal=None, fps: float = 25.0) -> Path:
+    """Fly `run` (training folder or policy .onnx) as `hexsitl evaluate` does and write its replay to `out`
+    (what `evaluate --html` and the demo write). optimal: (times (K,), positions (K, 3)) or None."""
+    from hexsitl.view.replay import write_replay  # viser: the optional view extra
+
+    inputs = replay_inputs(Path(run), track=track, model=model)
+    return write_replay(inputs.flight, inputs.airframe, inputs.track, out, optimal=optimal, fps=fps,
+                        title=inputs.title)
