@@ -222,6 +222,12 @@ def test_pyulog_command_line_tools(realistic_log, tmp_path):
     csv = subprocess.run([os.path.join(bindir, "ulog2csv"), "-o", str(out), str(realistic_log)],
                          capture_output=True, text=True, timeout=120)
     assert csv.returncode == 0, csv.stderr
+    params = subprocess.run([os.path.join(bindir, "ulog_params"), str(realistic_log)], capture_output=True,
+                            text=True, timeout=120)
+    assert params.returncode == 0 and "HX_PILOT" in params.stdout and "MIS_TAKEOFF_ALT" in params.stdout
+    messages = subprocess.run([os.path.join(bindir, "ulog_messages"), str(realistic_log)], capture_output=True,
+                              text=True, timeout=120)
+    assert messages.returncode == 0 and "gate 0 passed" in messages.stdout
     att = out / f"{realistic_log.stem}_vehicle_attitude_0.csv"
     header = att.read_text().splitlines()[0].split(",")
     assert header[:2] == ["timestamp", "timestamp_sample"] and "q[3]" in header
