@@ -104,6 +104,28 @@ def test_the_recorded_attitude_is_the_simulated_one(race):
     np.testing.assert_allclose(np.abs(np.sum(q * race.flight.quaternions, axis=1)), 1.0, atol=1e-6)
 
 
+def test_evaluation_flight_as_a_ulog(race, tmp_path):
+    import pyulog
+    from pyulog.px4 import PX4ULog
+
+    from hexsitl.view.evaluation import write_evaluation_ulog
+
+    log = pyulog.ULog(str(write_evaluation_ulog(POLICY, tmp_path / "eval.ulg")))
+    assert not log.file_corruption
+    PX4ULog(log).add_roll_pitch_yaw()
+    f = race.flight
+    pos = log.get_dataset("vehicle_local_position").data
+    np.testing.assert_allclose(np.stack([pos[k] for k in "xyz"], 1), f.positions, atol=1e-5)
+    speed = np.linalg.norm(np.stack([pos[k] for k in ("vx", "vy", "vz")], 1), axis=1)
+    np.testing.assert_allclose(speed[1:-1], f.speeds[1:-1], rtol=0.05, atol=0.02)  # vs differentiated positions
+    att = log.get_dataset("vehicle_attitude").data
+    q = np.stack([att[f"q[{i}]"] for i in range(4)], 1)
+    np.testing.assert_allclose(np.abs(np.sum(q * f.quaternions, axis=1)), 1.0, atol=1e-6)
+    passes = [m.message for m in log.logged_messages]
+    assert len(passes) == race.result.gates and passes[0] == "gate 0 passed"
+    assert log.get_dataset("hexsitl_pilot").data["gates_passed"][-1] == race.result.gates
+
+
 def test_body_geometry_from_the_genome():
     body = Airframe.load("tilted")
     r, d = np.asarray(body.motor_positions), np.asarray(body.motor_axes)

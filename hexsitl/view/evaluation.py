@@ -1,11 +1,12 @@
-"""A run's evaluation flight for a 3-D view: the fitness rollout of `hexsitl evaluate`, with attitude and commands.
+"""A run's evaluation flight, recorded: the fitness rollout of `hexsitl evaluate` with attitude, rates and commands.
 
 `evaluation_flight` flies the run exactly as `hexsitl.learning.evaluate.evaluate` does (same env,
 same start, same policy) through a recording wrapper around the policy. The rollout returns the
 positions; the wrapper keeps each observation and each motor command. The attitude comes from the
 observation (docs/conventions.md, "Observation"): roll and pitch as they are, and yaw as the
 observed relative yaw plus the yaw of the target gate, which is the gate whose rotated offset
-equals the observed one at that step.
+equals the observed one at that step; the velocity is the observed one turned back by that yaw,
+the body rates are observed as they are. `write_evaluation_ulog` logs the flight as a PX4 ULog.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from hexsitl.env.factory import resolve_inputs
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.evaluate import EvalResult, evaluate, load_policy
 from hexsitl.observation import wrap_pi
+from hexsitl.ulog_flight import trajectory_to_ulog
+from hexsitl.ulog_topics import NavState, Pilot
 from hexsitl.view.flight import ViewFlight
 
 
@@ -42,12 +45,16 @@ class RecordingPolicy:
 
 @dataclass(frozen=True)
 class EvaluationFlight:
-    """flight: what the view draws; result: the evaluation's outcome; airframe, track: as flown."""
+    """flight: what the view draws; result: the evaluation's outcome; airframe, track: as flown;
+    states: (T, 12) paper-layout states (NED position, velocity, ZYX Euler angles, body rates);
+    targets: (T,) the target gate at each step."""
 
     flight: ViewFlight
     result: EvalResult
     airframe: object
     track: object
+    states: np.ndarray
+    targets: np.ndarray
 
 
 def target_gates(positions: np.ndarray, obs: np.ndarray, track) -> np.ndarray:
@@ -78,9 +85,27 @@ def evaluation_flight(run, track=None, airframe=None) -> EvaluationFlight:
     obs = np.array(rec.observations)
     pos = np.asarray(result.trajectory, float)[: len(obs)]
     gates = target_gates(pos, obs, track)
-    yaw = wrap_pi(obs[:, 8] + np.asarray(track.gate_yaws, float)[gates])
+    gate_yaw = np.asarray(track.gate_yaws, float)[gates]
+    yaw = wrap_pi(obs[:, 8] + gate_yaw)
     euler = np.stack([obs[:, 6], obs[:, 7], yaw], 1)
+    c, s = np.cos(gate_yaw), np.sin(gate_yaw)
+    vel = np.stack([c * obs[:, 3] - s * obs[:, 4], s * obs[:, 3] + c * obs[:, 4], obs[:, 5]], 1)
     times = np.arange(len(obs)) * result.dt
     labels = tuple(f"gate {int(g)}" for g in gates)
     flight = ViewFlight.from_euler(times, pos, euler, np.array(rec.commands), labels)
-    return EvaluationFlight(flight, result, airframe, track)
+    states = np.hstack([pos, vel, euler, obs[:, 9:12]])
+    return EvaluationFlight(flight, result, airframe, track, states, gates)
+
+
+def write_evaluation_ulog(run, out, *, track=None, airframe=None, rate_hz: float = 0.0) -> Path:
+    """Fly `run` as `hexsitl evaluate` does and write the flight as a ULog (every step by default):
+    the pilot is the policy, the position setpoint the target gate, the gate passes logged strings."""
+    ev = evaluation_flight(run, track, airframe)
+    gates = np.asarray(ev.track.gate_positions, float)
+    passed = np.concatenate([[0], np.cumsum(ev.targets[1:] != ev.targets[:-1])])
+    events = [(float(ev.flight.times[i]), f"gate {int(ev.targets[i - 1])} passed")
+              for i in np.flatnonzero(np.diff(ev.targets)) + 1]
+    return trajectory_to_ulog(out, ev.flight.times, ev.states, ev.flight.commands, "paper",
+                              position_setpoints=gates[ev.targets], target_gates=ev.targets, gates_passed=passed,
+                              events=events, pilot=Pilot.POLICY, nav_state=NavState.AUTO_MISSION,
+                              rate_hz=rate_hz, airframe=ev.airframe, track=ev.track)
