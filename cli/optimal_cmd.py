@@ -35,7 +35,7 @@ def optimal(model, track, physics, laps, as_json, png, out, force):
     Exits 1 when IPOPT does not converge, 2 on bad input.
     """
     from hexsitl.errors import ConfigError
-    from hexsitl.models.dynamics import PhysicsConfig
+    from hexsitl.models.dynamics import Physics, PhysicsConfig
     from hexsitl.optimal import OptimalConfig, solve_optimal
     from hexsitl.optimal.inputs import resolve_body
     from hexsitl.optimal.io import FIGURE, SUMMARY, TRAJECTORY, write_summary, write_trajectory
@@ -49,8 +49,9 @@ def optimal(model, track, physics, laps, as_json, png, out, force):
     body, own_track, own_physics = resolve_body(model)
     if track is None and own_track is None:
         raise ConfigError(f"{model} is an airframe: name the track with --track")
-    trk = Track.load(track if track is not None else own_track)
-    phys = PhysicsConfig(physics or own_physics or "paper")
+    trk = track_arg if isinstance(track_arg := (track if track is not None else own_track), Track) \
+        else Track.load(str(track_arg))
+    phys = PhysicsConfig(Physics.parse(physics or own_physics or "paper"))
     result = solve_optimal(body, trk, phys, OptimalConfig(laps=laps))
     data = result.to_dict()
     if out:

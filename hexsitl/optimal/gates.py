@@ -19,7 +19,9 @@ def gate_passes(track, positions, lo, hi) -> tuple[np.ndarray, int | None]:
     p = np.asarray(positions, dtype=float)
     gates, normals, half = track.gate_positions, track.gate_normals, track.gate_sizes / 2
     n_gates = gates.shape[0]
-    target, passes, crash = 0, [], None
+    target: int | None = 0
+    passes: list[int] = []
+    crash: int | None = None
     for t in range(1, p.shape[0]):
         if np.any(p[t] < lo) or np.any(p[t] > hi):
             crash = t

@@ -6,10 +6,11 @@ from pathlib import Path
 
 from hexsitl.learning import artifacts as art
 from hexsitl.models.airframe import Airframe
+from hexsitl.tracks import Track
 
 
-def resolve_body(source: str) -> tuple[Airframe, str | None, str | None]:
-    """(airframe, default track path or None, default physics name or None) of MODEL|RUN.
+def resolve_body(source: str) -> tuple[Airframe, Track | str | None, str | None]:
+    """(airframe, default track (a Track, a path) or None, default physics name or None) of MODEL|RUN.
 
     source: a bundled airframe name or airframe TOML path; a training folder (its airframe.toml,
     track.toml and physics); or a policy .onnx file (its metadata's body, track and physics).

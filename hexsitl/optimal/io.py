@@ -24,10 +24,9 @@ def trajectory_header(result: OptimalResult) -> list[str]:
 def write_trajectory(result: OptimalResult, path: str | os.PathLike) -> Path:
     """trajectory.csv: one row per sample; each row's command is held until the next row (the last
     row, the end state, repeats the last command). Floats written with repr precision."""
-    if result.states is None or result.commands is None or result.t is None:
-        raise ValueError("a result without a trajectory has nothing to write")
-    U = np.vstack([result.commands, result.commands[-1:]])
-    rows = np.column_stack([result.t, result.states, U])
+    f = result.flight()
+    U = np.vstack([f.commands, f.commands[-1:]])
+    rows = np.column_stack([f.t, f.states, U])
     path = Path(path)
     with path.open("w", encoding="utf-8", newline="\n") as fh:
         fh.write(",".join(trajectory_header(result)) + "\n")

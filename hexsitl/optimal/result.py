@@ -94,6 +94,13 @@ class OptimalResult:
     peak_tilt: float | None = None
     warm: tuple | None = field(default=None, repr=False)
 
+    def flight(self) -> Flight:
+        """The sampled flight of a converged result; ValueError for a result without one."""
+        if not self.converged or self.t is None or self.states is None or self.commands is None \
+                or self.crossings is None:
+            raise ValueError(f"{self.body} on {self.track} has no flight: {self.reason}")
+        return Flight(self.t, self.states, self.commands, self.crossings, self.steady_start, self.dt)
+
     def to_dict(self) -> dict:
         """JSON-friendly summary (no trajectory arrays)."""
         def r(x, d=4):
@@ -111,6 +118,19 @@ class OptimalResult:
             "dt": self.dt, "samples": None if self.t is None else int(self.t.size),
             "stages": [s.to_dict() for s in self.stages],
         }
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """The arrays of a converged result: t (T + 1,), states (T + 1, nx), commands (T, n), crossings
+    (S,), steady_start (index or None), dt (s, or None for a free-time result's uneven samples)."""
+
+    t: np.ndarray
+    states: np.ndarray
+    commands: np.ndarray
+    crossings: np.ndarray
+    steady_start: int | None
+    dt: float | None
 
 
 def tilt(physics, states: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from hexsitl.models.airframe import Airframe
-from hexsitl.models.dynamics import PhysicsConfig, param_vector, state_names
+from hexsitl.models.dynamics import Physics, PhysicsConfig, param_vector, state_names
 from hexsitl.models.hover import hover
 from hexsitl.optimal.config import FITNESS_SECONDS, OptimalConfig
 from hexsitl.optimal.gates import gate_passes, tile_steady
@@ -68,7 +68,7 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
 
     Raises HoverError for a body that cannot hover (the fitness flight starts in hover).
     """
-    physics = physics if isinstance(physics, PhysicsConfig) else PhysicsConfig(physics)
+    physics = physics if isinstance(physics, PhysicsConfig) else PhysicsConfig(Physics.parse(physics))
     hv = hover(airframe).require(airframe.name)
     n, wmax = airframe.n_rotors, airframe.propeller.omega_max
     plan = make_plan(track, config)

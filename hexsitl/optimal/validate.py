@@ -34,11 +34,10 @@ def _attitude_error(physics: Physics, a: np.ndarray, b: np.ndarray) -> np.ndarra
 
 def replay_errors(result: OptimalResult, airframe, physics: PhysicsConfig) -> tuple[float, float]:
     """(max position error m, max attitude error rad) of one simulator step from each row against the next."""
-    if result.states is None or result.dt is None:
-        raise ConfigError("only a converged result on the simulator's grid can be replayed")
-    if abs(result.dt - physics.dt) > 1e-12:
-        raise ConfigError(f"the result's grid is {result.dt} s, the physics steps {physics.dt} s")
-    X, U = result.states, result.commands
+    f = result.flight()
+    if f.dt is None or abs(f.dt - physics.dt) > 1e-12:
+        raise ConfigError(f"the result's samples ({f.dt} s) are not the simulator's grid ({physics.dt} s)")
+    X, U = f.states, f.commands
     sim = Simulator([airframe] * U.shape[0], physics)
     nxt = sim.step(np.ascontiguousarray(X[:-1]), np.ascontiguousarray(U))
     pos = float(np.abs(nxt[:, 0:3] - X[1:, 0:3]).max())
@@ -48,9 +47,12 @@ def replay_errors(result: OptimalResult, airframe, physics: PhysicsConfig) -> tu
 
 def fitness_commands(result: OptimalResult) -> np.ndarray:
     """(1200, n) the commands of the 12 s fitness flight: the flight, its steady lap repeated."""
-    steps = int(round(FITNESS_SECONDS / result.dt))
-    U = result.commands
-    steady = result.steady_start
+    f = result.flight()
+    if f.dt is None:
+        raise ConfigError("a free-time result has no fixed command period")
+    steps = int(round(FITNESS_SECONDS / f.dt))
+    U = f.commands
+    steady = f.steady_start
     # commands tile like states shifted by one: command i leads from row i to row i + 1
     padded = np.vstack([U, U[-1:]])
     return tile_steady(padded, steady, steps + 1)[:steps]
@@ -68,12 +70,13 @@ def env_gates(result: OptimalResult, airframe, track, physics: PhysicsConfig) ->
     core = make_core(airframe, track, env, n_envs=1, seed=0, backend="numpy")
     core.reset(0)
     gates = 0
-    for u in result.commands:
+    f = result.flight()
+    for u in f.commands:
         out = core.step(commands_to_actions(u[None]))
         if out.done_idx.size:
             gates = int(out.ep_gates[0])
             break
         gates = int(core.gates[0])
     lo, hi = env.bounds(track)
-    own, _ = gate_passes(track, result.states[:, 0:3], lo, hi)
+    own, _ = gate_passes(track, f.states[:, 0:3], lo, hi)
     return gates, int(own.size)
