@@ -5,6 +5,7 @@
 
 Prints one row per checkpoint (seed, seconds, steps, gates) and a summary: for each seed the
 gates at the end and the first time it reached --target gates. Evaluation time is excluded.
+Wall-clock budgets; the step-budget grid of track x seed x body is benchmarks/grid_learning.py.
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ import time
 REFERENCE = dict(n_envs=100, n_steps=1000, batch_size=1000, n_epochs=10, gamma=0.999)
 
 
-def run(model, track, physics, seed, minutes, every, threads, overrides):
+def run(model, track, physics, seed, minutes, every, threads, overrides, recipe="paper"):
     from hexsitl.learning import TrainConfig, train
     from hexsitl.learning.checkpoints import checkpoint_callback
 
-    cfg = TrainConfig(steps=None, minutes=minutes, seed=seed, physics=physics, threads=threads, **overrides)
+    cfg = TrainConfig(steps=None, minutes=minutes, seed=seed, physics=physics, threads=threads, recipe=recipe,
+                      **overrides)
     records: list = []
     with tempfile.TemporaryDirectory() as d:
         from hexsitl.env.factory import resolve_inputs
@@ -45,6 +47,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--target", type=int, default=54)
     ap.add_argument("--reference", action="store_true", help="use the reference PPO sizes")
+    ap.add_argument("--recipe", default="paper", help="training recipe (docs/learning.md, \"Recipes\")")
     ap.add_argument("--set", action="append", default=[], help="TrainConfig override key=value")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -55,7 +58,7 @@ def main(argv=None):
     results = []
     for seed in [int(s) for s in args.seeds.split(",")]:
         records, steps, wall = run(args.model, args.track, args.physics, seed, args.minutes, args.every,
-                                   args.threads, overrides)
+                                   args.threads, overrides, args.recipe)
         first = next((t for t, _, g in records if g >= args.target), None)
         results.append({"seed": seed, "checkpoints": records, "steps": steps, "wall_seconds": wall,
                         "final_gates": records[-1][2] if records else None, "reached_target_at_s": first})
@@ -64,7 +67,8 @@ def main(argv=None):
                 print(f"seed {seed}  {t:7.1f} s  {s:>10,d} steps  {g:3d} gates")
             print(f"seed {seed}: {steps:,} steps in {wall:.0f} s wall ({steps / wall:,.0f} steps/s incl. eval); "
                   f"target {args.target} gates reached at {first} s")
-    summary = {"model": args.model, "track": args.track, "physics": args.physics, "minutes": args.minutes,
+    summary = {"model": args.model, "track": args.track, "physics": args.physics, "recipe": args.recipe,
+               "minutes": args.minutes,
                "threads": args.threads, "overrides": overrides, "target": args.target, "runs": results,
                "seeds_reaching_target": sum(r["reached_target_at_s"] is not None for r in results)}
     if args.json:
