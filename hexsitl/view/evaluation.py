@@ -19,7 +19,9 @@ import numpy as np
 from hexsitl.env.factory import resolve_inputs
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.evaluate import EvalResult, evaluate, load_policy
+from hexsitl.models.airframe import Airframe
 from hexsitl.observation import wrap_pi
+from hexsitl.tracks.track import Track
 from hexsitl.ulog_flight import trajectory_to_ulog
 from hexsitl.ulog_topics import NavState, Pilot
 from hexsitl.view.flight import ViewFlight
@@ -51,8 +53,8 @@ class EvaluationFlight:
 
     flight: ViewFlight
     result: EvalResult
-    airframe: object
-    track: object
+    airframe: Airframe
+    track: Track
     states: np.ndarray
     targets: np.ndarray
 
