@@ -73,11 +73,14 @@ def one(label, body, track, physics, config=None) -> dict:
     except Exception as exc:  # a crash is a finding of the benchmark, recorded, never fatal
         return {"body": label, "track": track.name, "converged": False, "crash": f"{type(exc).__name__}: {exc}",
                 "wall": time.perf_counter() - start}
-    row = {"body": label, "track": track.name, **r.to_dict(), "wall": time.perf_counter() - start}
+    row = {**r.to_dict(), "body": label, "airframe": r.body, "wall": time.perf_counter() - start}
     if r.converged:
         pos, att = replay_errors(r, body, phys)
         row["replay_pos"], row["replay_att"] = pos, att
         row["validated"] = bool(pos < 0.01 and att < np.radians(1.0))
+        from hexsitl.optimal.tracker import track_flight
+
+        row["tracker_gates"], row["tracker_end"] = track_flight(r, body, track, phys)
     return row
 
 
@@ -173,6 +176,10 @@ def report(done: dict, args) -> None:
         t = np.array([r["solve_seconds"] for r in rows if r.get("solve_seconds") is not None])
         b = np.array([r["build_seconds"] for r in rows if r.get("build_seconds") is not None])
         fails = sorted({str(r.get("status", r.get("crash"))) for r in rows if r not in ok})
+        tracked = [r["tracker_gates"] / r["fitness"] for r in ok if r.get("tracker_gates") is not None and r["fitness"]]
+        if tracked:
+            print(f"{track:>10}: tracker gates / optimal fitness: median {np.median(tracked):.2f}, "
+                  f">= 0.95 in {sum(1 for x in tracked if x >= 0.95)}/{len(tracked)}")
         print(f"{track:>10}: solved {len(ok)}/{len(rows)} ({100 * len(ok) / max(len(rows), 1):.0f} %)  "
               f"solve s median {np.median(t):.1f} p95 {np.percentile(t, 95):.1f} max {t.max():.1f}  "
               f"build s median {np.median(b):.2f}  failures: {', '.join(fails) or 'none'}")

@@ -13,6 +13,7 @@ from hexsitl.models.airframe import Airframe
 from hexsitl.models.dynamics import PhysicsConfig, state_names
 from hexsitl.optimal import OptimalConfig, solve_optimal
 from hexsitl.optimal.io import read_trajectory
+from hexsitl.optimal.tracker import track_flight
 from hexsitl.optimal.validate import env_gates, replay_errors
 from hexsitl.tracks import Track
 
@@ -157,3 +158,10 @@ def test_no_policy_above_its_optimum():
     best = solve_optimal(pol.airframe, pol.track, physics)
     assert best.converged, best.reason
     assert policy_gates <= best.fitness
+
+
+def test_the_tracker_flies_the_optimum_in_the_env(paper_circle, hexacopter, circle):
+    """Time-varying LQR along the solved flight, in the racing env from the fitness start, closed loop
+    for 12 s: at least 95 % of the optimal fitness's gates by the env's own count."""
+    gates, end = track_flight(paper_circle, hexacopter, circle, PAPER)
+    assert gates >= 0.95 * paper_circle.fitness and end == "timeout"

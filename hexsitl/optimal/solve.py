@@ -4,7 +4,8 @@
 2. free per-segment times, minimum time (start-up laps + steady lap), warm-started from 1
    (or from a relative's solution, `warm=`: then stage 1 is skipped unless 2 fails from it);
    resumed with a halved interval bound (twice at most) when it ends with a segment on that
-   bound, a slow stationary point that realistic physics' long intervals admit;
+   bound, a slow stationary point that realistic physics' long intervals admit (the fastest
+   acceptable of these solves is kept);
 3. (config.grid) the flight moved onto the simulator's dt grid, each gate crossing rounded up
    to a whole step, and re-solved with the simulator's own discrete step (retried with 2 % and
    5 % more time when the rounding leaves it infeasible).
@@ -33,8 +34,10 @@ from hexsitl.optimal.problem import free_time_problem
 from hexsitl.optimal.result import OptimalResult, Stage, peaks
 from hexsitl.optimal.step import from_command, to_command
 
-#: the guess's spacing (m): a segment gets at least one interval per this much path
-NODE_SPACING = 1.0
+#: the fastest (m/s) the slow first stage flies a segment: a segment gets enough intervals to be
+#: flown this slowly with intervals of at most substeps * max_substep (a weak body cannot fly a
+#: fast fixed-time guess: stage 1 is then infeasible)
+GUESS_MAX_SPEED = 6.0
 #: the guess stays this far (m) inside the track's bounds
 GUESS_MARGIN = 0.3
 #: the shortest interval (s) of the free-time stages
@@ -49,8 +52,10 @@ GRID_SLACK = (0.0, 0.02, 0.05)
 
 
 def intervals_for(paths, config: OptimalConfig) -> tuple[int, ...]:
-    """Intervals per segment: nodes_per_gate, or one per NODE_SPACING of the guess's path if more."""
-    return tuple(max(config.nodes_per_gate, math.ceil(path_length(p) / NODE_SPACING)) for p in paths)
+    """Intervals per segment: nodes_per_gate, or as many as flying the guess's path at
+    GUESS_MAX_SPEED with the longest intervals needs, if more."""
+    longest = GUESS_MAX_SPEED * config.substeps * config.max_substep
+    return tuple(max(config.nodes_per_gate, math.ceil(path_length(p) / longest)) for p in paths)
 
 
 def _run(solver, name, **kw) -> tuple[Stage, np.ndarray]:
@@ -91,17 +96,24 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     def minimum_time(w0):
         """Stage 2; a solve that ends with a segment at the interval's upper bound (a slow stationary
         point that long intervals admit, seen in realistic physics) is resumed with the bound halved."""
-        h_hi = h_max
+        h_hi, best = h_max, None
         for _ in range(1 + SLOW_RETRIES):
             lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_hi)
             par = prob.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
             name = "minimum time" if h_hi == h_max else f"minimum time (intervals <= {h_hi:.3g} s)"
             stage, w = _run(prob.solver, name, x0=w0, p=par, lbx=lbx, ubx=ubx, **common)
             stages.append(stage)
-            if not stage.acceptable or prob.scale_out(w)[2].max() < h_hi * (1 - 1e-3):
+            if not stage.acceptable:
+                break
+            if best is None or _time(w) < _time(best[1]) * (1 - 1e-6):
+                best = (stage, w)
+            if prob.scale_out(w)[2].max() < h_hi * (1 - 1e-3):
                 break
             w0, h_hi = w, h_hi / 2
-        return stage, w
+        return best if best is not None else (stage, w)
+
+    def _time(w) -> float:
+        return float(seg_counts @ prob.scale_out(w)[2])
 
     stage = None
     if warm is not None and warm.warm is not None and warm.warm[3] == intervals:
