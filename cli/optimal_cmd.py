@@ -26,8 +26,12 @@ NOT_CONVERGED = 1
 @click.option("--png", type=click.Path(dir_okay=False), default=None, help="Draw the flight to this new .png file.")
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Write trajectory.csv, optimal.json and optimal.png into this new folder.")
+@click.option("--tracker", is_flag=True,
+              help="Also fly the flight closed loop (time-varying LQR) in the racing env and count its gates.")
+@click.option("--gate-margin", type=click.FloatRange(0.0, 0.9), default=0.05, show_default=True,
+              help="Cross each gate at least this far (m) inside its opening (more gives a tracker room).")
 @force_option("the --png file or the --out folder")
-def optimal(model, track, physics, laps, as_json, png, out, force):
+def optimal(model, track, physics, laps, as_json, png, out, force, tracker, gate_margin):
     """Minimum-time flight of MODEL (airframe name/path, training folder or policy .onnx) through a track.
 
     From the fitness flight's start (at rest at the track start), through the gates by the env's
@@ -52,8 +56,12 @@ def optimal(model, track, physics, laps, as_json, png, out, force):
     trk = track_arg if isinstance(track_arg := (track if track is not None else own_track), Track) \
         else Track.load(str(track_arg))
     phys = PhysicsConfig(Physics.parse(physics or own_physics or "paper"))
-    result = solve_optimal(body, trk, phys, OptimalConfig(laps=laps))
+    result = solve_optimal(body, trk, phys, OptimalConfig(laps=laps, gate_margin=gate_margin))
     data = result.to_dict()
+    if tracker and result.converged:
+        from hexsitl.optimal.tracker import track_flight
+
+        data["tracker_gates"], data["tracker_end"] = track_flight(result, body, trk, phys)
     if out:
         with output_folder(out, force=force) as tmp:
             write_summary(result, tmp / SUMMARY)
@@ -85,5 +93,8 @@ def _human(d: dict) -> None:
     stages = "; ".join(f"{s['name']}: {s['status']} ({s['iterations']} it, {s['seconds']:.2f} s)" for s in d["stages"])
     click.echo(f"IPOPT {d['status']}   build {d['build_seconds']:.2f} s   solve {d['solve_seconds']:.2f} s "
                f"({stages})")
+    if "tracker_gates" in d:
+        click.echo(f"tracker (time-varying LQR, racing env, 12 s): {d['tracker_gates']} gates "
+                   f"({d['tracker_end']})")
     if math.isfinite(d["total_time"]) and "out" in d:
         click.echo(f"wrote {d['out']}")
