@@ -83,7 +83,7 @@ def _script_srcs(path) -> str:
 
 
 def test_the_recorded_attitude_is_the_simulated_one(race):
-    """The evaluation's attitude is rebuilt from observations: check it against a rollout of the core."""
+    """The evaluation keeps the states it flew: check the attitude against a rollout of the core of our own."""
     from hexsitl.actions import commands_to_actions
     from hexsitl.env.factory import make_core
     from hexsitl.env.starts import euler_to_quat

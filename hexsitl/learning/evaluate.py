@@ -1,5 +1,9 @@
 """Fitness evaluation: a deterministic 12 s rollout from the track's start (the paper's fitness).
 
+The result carries the flight itself (`EvalFlight`: the core's states, the applied motor commands
+and the target gate at every step, with the body and track flown), so that a figure, a replay or
+a log of the evaluation needs no second flight.
+
 Also where a policy is opened from what `train` writes (`trained_policy`, `load_policy`): the
 policies themselves are hexsitl.policy's.
 """
@@ -11,15 +15,54 @@ from pathlib import Path
 
 import numpy as np
 
-from hexsitl.actions import commands_to_actions
+from hexsitl.actions import actions_to_commands, commands_to_actions
 from hexsitl.env.config import CrashReason, EnvConfig, StartConfig
+from hexsitl.env.core import StepOut
 from hexsitl.env.factory import make_core, resolve_inputs
 from hexsitl.errors import TrainingError
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.config import TrainConfig
+from hexsitl.models.airframe import Airframe
 from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.policy.onnx import OnnxPolicy
 from hexsitl.policy.sb3 import SB3Policy, load_model
+from hexsitl.tracks.track import Track
+
+
+@dataclass(frozen=True, eq=False)
+class EvalFlight:
+    """The evaluation flight step by step, as the env core flew it: T steps of dt seconds.
+
+    physics: "paper" | "realistic", the layout of `states` (T, nx): the core's state at each step,
+    the one the policy observed there (paper: NED position, velocity, ZYX Euler angles, body rates;
+    realistic: NED position, velocity, quaternion w-first body -> NED, body rates, rotor state);
+    commands (T, n): the motor commands U in [0, 1] applied from each state; targets (T,): the
+    target gate at each state; airframe, track: the body and track flown. The state after the
+    last step is not kept (the episode ended there).
+    """
+
+    physics: str
+    dt: float
+    states: np.ndarray = field(repr=False)
+    commands: np.ndarray = field(repr=False)
+    targets: np.ndarray = field(repr=False)
+    airframe: Airframe = field(repr=False)
+    track: Track = field(repr=False)
+
+    @property
+    def times(self) -> np.ndarray:
+        """(T,) s from the start."""
+        return np.arange(len(self.states)) * self.dt
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(T, 3) NED m."""
+        return self.states[:, 0:3]
+
+    @property
+    def speeds(self) -> np.ndarray:
+        """(T,) m/s."""
+        return np.linalg.norm(self.states[:, 3:6], axis=1)
 
 
 @dataclass(frozen=True)
@@ -30,7 +73,8 @@ class EvalResult:
     lap time (s) or None; max_reward: best training-episode return (None without a record);
     episode_return: return of the evaluation episode; crashed and crash (reason);
     trajectory (T, 3) NED positions and speeds (T,) m/s for plotting, one sample per step of dt
-    seconds (the flight's control period).
+    seconds (the flight's control period); flight: the whole flight (EvalFlight: states,
+    commands, target gates, body and track) where `evaluate` flew it, else None.
     """
 
     gates: int
@@ -43,6 +87,7 @@ class EvalResult:
     trajectory: np.ndarray = field(repr=False)
     speeds: np.ndarray = field(repr=False)
     dt: float = 0.01
+    flight: EvalFlight | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         return {"gates": self.gates, "lap_time": self.lap_time, "max_reward": self.max_reward,
@@ -76,20 +121,35 @@ def evaluation_config(physics) -> EnvConfig:
     return EnvConfig(physics=config, start=StartConfig(enabled=False))
 
 
-def rollout(policy, airframe, track, env_config: EnvConfig):
-    """One deterministic episode. Returns (StepOut of the end, positions (T+1, 3), speeds)."""
+def fly(policy, airframe, track, env_config: EnvConfig) -> tuple[StepOut, EvalFlight]:
+    """One deterministic episode, recorded. Returns (StepOut of the end, the EvalFlight).
+
+    policy: observations (1, 16) -> motor commands U (1, n); airframe, track: objects or names.
+    """
+    airframe, track = resolve_inputs(airframe, track)
     core = make_core(airframe, track, env_config, n_envs=1, seed=0)
     obs = core.reset(0)
-    positions, speeds = [core.states[0, 0:3].copy()], [float(np.linalg.norm(core.states[0, 3:6]))]
+    states, commands, targets = [], [], []
     for _ in range(env_config.episode_steps):
-        commands = policy(obs)
-        out = core.step(commands_to_actions(commands))
+        actions = commands_to_actions(policy(obs))
+        states.append(core.states[0].copy())
+        commands.append(np.array(actions_to_commands(actions), dtype=float).reshape(-1))  # as the core applies
+        targets.append(int(core.target[0]))
+        out = core.step(actions)
         if out.done_idx.size:
-            return out, np.array(positions), np.array(speeds)
-        positions.append(core.states[0, 0:3].copy())
-        speeds.append(float(np.linalg.norm(core.states[0, 3:6])))
+            flight = EvalFlight(str(env_config.physics.physics.value), float(env_config.physics.dt),
+                                np.array(states), np.array(commands), np.array(targets, dtype=np.int64),
+                                airframe, track)
+            return out, flight
         obs = out.obs
     raise AssertionError("episode did not end")  # pragma: no cover - the core truncates
+
+
+def rollout(policy, airframe, track, env_config: EnvConfig):
+    """One deterministic episode. Returns (StepOut of the end, positions (T, 3), speeds (T,)):
+    the state at each of its T steps, before the step (see `fly` for the whole flight)."""
+    out, flight = fly(policy, airframe, track, env_config)
+    return out, flight.positions, flight.speeds
 
 
 def _check_fit(source, policy, airframe, config: EnvConfig) -> None:
@@ -135,11 +195,11 @@ def evaluate(run_dir, track=None, *, crash_means_zero: bool = False, policy=None
     airframe, track = resolve_inputs(airframe, track)
     config = evaluation_config(physics)
     _check_fit(run_dir, pol, airframe, config)
-    out, positions, speeds = rollout(pol, airframe, track, config)
+    out, flight = fly(pol, airframe, track, config)
     reason = CrashReason(int(out.ep_crash[0]))
     crashed = reason in (CrashReason.OUT_OF_BOUNDS, CrashReason.NONFINITE)
     gates = 0 if (crashed and crash_means_zero) else int(out.ep_gates[0])
     lap = float(out.ep_lap_time[0])
     return EvalResult(gates, lap if lap == lap else None, max_reward, crashed, reason.name.lower(),
-                      float(out.ep_return[0]), int(out.ep_length[0]), positions, speeds,
-                      float(config.physics.dt))
+                      float(out.ep_return[0]), int(out.ep_length[0]), flight.positions, flight.speeds,
+                      flight.dt, flight)

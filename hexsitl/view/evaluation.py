@@ -1,12 +1,11 @@
-"""A run's evaluation flight, recorded: the fitness rollout of `hexsitl evaluate` with attitude, rates and commands.
+"""A run's evaluation flight as a view shows it: the fitness rollout of `hexsitl evaluate`, replayed or logged.
 
-`evaluation_flight` flies the run exactly as `hexsitl.learning.evaluate.evaluate` does (same env,
-same start, same policy) through a recording wrapper around the policy. The rollout returns the
-positions; the wrapper keeps each observation and each motor command. The attitude comes from the
-observation (docs/conventions.md, "Observation"): roll and pitch as they are, and yaw as the
-observed relative yaw plus the yaw of the target gate, which is the gate whose rotated offset
-equals the observed one at that step; the velocity is the observed one turned back by that yaw,
-the body rates are observed as they are. `write_evaluation_ulog` logs the flight as a PX4 ULog.
+`hexsitl.learning.evaluate.evaluate` returns the flight it flew (`EvalResult.flight`: the core's
+states, the applied motor commands and the target gate at every step, with the body and track), so
+nothing here flies again: `flight_of(result)` turns an evaluation into what the view draws,
+`write_evaluation_replay(result, out)` writes its 3-D replay (what `hexsitl evaluate --html` and
+the demo write), `evaluation_flight(run)` evaluates a run and keeps both, and
+`write_evaluation_ulog` logs the flight as a PX4 ULog.
 """
 
 from __future__ import annotations
@@ -16,40 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
-from hexsitl.env.factory import resolve_inputs
-from hexsitl.learning import artifacts as art
-from hexsitl.learning.evaluate import EvalResult, evaluate, load_policy
+from hexsitl.errors import ConfigError
+from hexsitl.learning.evaluate import EvalResult, evaluate
 from hexsitl.models.airframe import Airframe
-from hexsitl.observation import wrap_pi
 from hexsitl.tracks.track import Track
 from hexsitl.ulog_flight import trajectory_to_ulog
 from hexsitl.ulog_topics import NavState, Pilot
 from hexsitl.view.flight import ViewFlight
 
 
-class RecordingPolicy:
-    """Calls `policy` and keeps every observation (16,) and command (n,) it saw and gave."""
-
-    def __init__(self, policy):
-        self.policy = policy
-        self.observations: list[np.ndarray] = []
-        self.commands: list[np.ndarray] = []
-
-    def __getattr__(self, name):  # model, n_act, control_rate_hz, ... as the policy has them
-        return getattr(self.policy, name)
-
-    def __call__(self, obs):
-        u = self.policy(obs)
-        self.observations.append(np.array(np.atleast_2d(obs)[0], dtype=float))
-        self.commands.append(np.array(np.atleast_2d(u)[0], dtype=float))
-        return u
-
-
 @dataclass(frozen=True)
 class EvaluationFlight:
-    """flight: what the view draws; result: the evaluation's outcome; airframe, track: as flown;
-    states: (T, 12) paper-layout states (NED position, velocity, ZYX Euler angles, body rates);
-    targets: (T,) the target gate at each step."""
+    """flight: what the view draws; result: the evaluation's outcome (its `flight` the EvalFlight);
+    airframe, track: as flown; states: (T, nx) the core's states in the result's physics layout;
+    targets: (T,) the target gate at each step; physics: "paper" | "realistic" (the states' layout)."""
 
     flight: ViewFlight
     result: EvalResult
@@ -57,46 +36,43 @@ class EvaluationFlight:
     track: Track
     states: np.ndarray
     targets: np.ndarray
+    physics: str
 
 
-def target_gates(positions: np.ndarray, obs: np.ndarray, track) -> np.ndarray:
-    """(T,) index of the target gate at each step: the gate whose offset from the body, rotated by
-    -yaw_gate about z, is the observed one (obs[:, 0:3])."""
-    g = np.asarray(track.gate_positions, float)
-    yaw = np.asarray(track.gate_yaws, float)
-    d = positions[:, None, :] - g[None]
-    c, s = np.cos(yaw)[None], np.sin(yaw)[None]
-    rot = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], d[..., 2]], -1)
-    err = np.linalg.norm(rot - obs[:, None, 0:3], axis=-1)
-    return np.argmin(err, axis=1)
+def race_title(result: EvalResult) -> str:
+    """The replay's text beside the body for an evaluation: gates passed and the lap time."""
+    lap = "" if result.lap_time is None else f", lap {result.lap_time:.2f} s"
+    return f"{result.gates} gates{lap}"
+
+
+def flight_of(result: EvalResult) -> EvaluationFlight:
+    """The evaluation `result` as a view shows it: its states, commands and target gate at each step.
+    ConfigError for a result that carries no flight (one built by hand, not by `evaluate`)."""
+    ev = result.flight
+    if ev is None:
+        raise ConfigError("this evaluation result carries no flight (it was not returned by evaluate())")
+    labels = tuple(f"gate {int(g)}" for g in ev.targets)
+    flight = ViewFlight.from_states(ev.times, ev.states, ev.physics, ev.commands, labels)
+    return EvaluationFlight(flight, result, ev.airframe, ev.track, ev.states, ev.targets, ev.physics)
 
 
 def evaluation_flight(run, track=None, airframe=None) -> EvaluationFlight:
-    """Fly `run` (a training folder or a policy .onnx) as `hexsitl evaluate` does and record it."""
-    path = Path(run)
-    policy = load_policy(path) if path.suffix == ".onnx" else load_policy(art.check_run_dir(path))
-    if path.suffix == ".onnx":
-        airframe = airframe or policy.airframe
-        track = track or policy.track
-    else:
-        airframe = airframe or str(path / art.AIRFRAME)
-        track = track or str(path / art.TRACK)
-    airframe, track = resolve_inputs(airframe, track)
-    rec = RecordingPolicy(policy)
-    result = evaluate(path, track, policy=rec, airframe=airframe)
-    obs = np.array(rec.observations)
-    pos = np.asarray(result.trajectory, float)[: len(obs)]
-    gates = target_gates(pos, obs, track)
-    gate_yaw = np.asarray(track.gate_yaws, float)[gates]
-    yaw = wrap_pi(obs[:, 8] + gate_yaw)
-    euler = np.stack([obs[:, 6], obs[:, 7], yaw], 1)
-    c, s = np.cos(gate_yaw), np.sin(gate_yaw)
-    vel = np.stack([c * obs[:, 3] - s * obs[:, 4], s * obs[:, 3] + c * obs[:, 4], obs[:, 5]], 1)
-    times = np.arange(len(obs)) * result.dt
-    labels = tuple(f"gate {int(g)}" for g in gates)
-    flight = ViewFlight.from_euler(times, pos, euler, np.array(rec.commands), labels)
-    states = np.hstack([pos, vel, euler, obs[:, 9:12]])
-    return EvaluationFlight(flight, result, airframe, track, states, gates)
+    """Evaluate `run` (a training folder or a policy .onnx) as `hexsitl evaluate` does and keep its flight."""
+    return flight_of(evaluate(Path(run), track, airframe=airframe))
+
+
+def write_evaluation_replay(result: EvalResult, out, *, optimal=None, fps: float = 25.0,
+                            title: str | None = None) -> Path:
+    """Write the 3-D replay of an evaluation's flight to `out` (.html); returns the path.
+
+    optimal: (times (K,), positions (K, 3) NED) of a second trajectory drawn beside it (e.g. the
+    body's time-optimal one), or None. title: beside the body (default: gates and lap time).
+    """
+    from hexsitl.view.replay import write_replay  # viser, the optional view extra, loads with it
+
+    ev = flight_of(result)
+    return write_replay(ev.flight, ev.airframe, ev.track, out, optimal=optimal, fps=fps,
+                        title=title if title is not None else race_title(result))
 
 
 def write_evaluation_ulog(run, out, *, track=None, airframe=None, rate_hz: float = 0.0) -> Path:
@@ -107,7 +83,7 @@ def write_evaluation_ulog(run, out, *, track=None, airframe=None, rate_hz: float
     passed = np.concatenate([[0], np.cumsum(ev.targets[1:] != ev.targets[:-1])])
     events = [(float(ev.flight.times[i]), f"gate {int(ev.targets[i - 1])} passed")
               for i in np.flatnonzero(np.diff(ev.targets)) + 1]
-    return trajectory_to_ulog(out, ev.flight.times, ev.states, ev.flight.commands, "paper",
+    return trajectory_to_ulog(out, ev.flight.times, ev.states, ev.flight.commands, ev.physics,
                               position_setpoints=gates[ev.targets], target_gates=ev.targets, gates_passed=passed,
                               events=events, pilot=Pilot.POLICY, nav_state=NavState.AUTO_MISSION,
                               rate_hz=rate_hz, airframe=ev.airframe, track=ev.track)

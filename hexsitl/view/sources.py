@@ -36,13 +36,10 @@ def replay_inputs(source, *, track=None, model=None) -> ReplayInputs:
     """The flight to replay from `source`: a run is flown (its evaluation flight); a log is read."""
     source = Path(source)
     if is_run(source):
-        from hexsitl.view.evaluation import evaluation_flight
+        from hexsitl.view.evaluation import evaluation_flight, race_title
 
         ev = evaluation_flight(source, track, model)
-        r = ev.result
-        lap = "" if r.lap_time is None else f", lap {r.lap_time:.2f} s"
-        title = f"{r.gates} gates{lap}"
-        return ReplayInputs(ev.flight, ev.airframe, ev.track, title, "run")
+        return ReplayInputs(ev.flight, ev.airframe, ev.track, race_title(ev.result), "run")
     flight = ViewFlight.read(source)
     kind = "ulog" if source.read_bytes()[:4] == b"ULog" else "jsonl"
     logged_body = logged_track = None
