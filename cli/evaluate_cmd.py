@@ -1,4 +1,8 @@
-"""`hexsitl evaluate`: the paper's fitness of a trained policy (folder or ONNX file)."""
+"""`hexsitl evaluate`: the paper's fitness of a trained policy (folder or ONNX file).
+
+The flight is flown once: the --png figure and the --html 3-D replay are drawn from the flight
+the evaluation returns. viser (the view extra) loads only with --html.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,8 @@ from hexsitl.atomic import check_file_target, output_file
 from hexsitl.cli.options import PNG, force_option
 from hexsitl.cli.progress import emit
 
+HTML = (".html",)
+
 
 @click.command()
 @click.argument("policy", type=click.Path())
@@ -16,41 +22,66 @@ from hexsitl.cli.progress import emit
 @click.option("--crash-means-zero", is_flag=True, help="The public code's rule: a crash scores 0.")
 @click.option("--png", type=click.Path(dir_okay=False), default=None,
               help="Plot the flown trajectory (top view, by speed) to this new .png file.")
-@force_option("the --png file")
+@click.option("--html", type=click.Path(dir_okay=False), default=None,
+              help="Write the flight's 3-D replay (a self-contained page, see `hexsitl view`) to this new "
+                   ".html file (needs the view extra).")
+@force_option("the --png and --html files")
 @click.option("--json", "as_json", is_flag=True)
-def evaluate(policy, track, model, crash_means_zero, png, force, as_json):
+def evaluate(policy, track, model, crash_means_zero, png, html, force, as_json):
     """Fly POLICY (a training folder or policy.onnx) for 12 s from the start and count gates."""
     from hexsitl.learning import evaluate as run_eval
 
     if png:
         check_file_target(png, force=force, suffixes=PNG)  # before the flight
+    if html:
+        check_file_target(html, force=force, suffixes=HTML)
+        from hexsitl.view.deps import require_viser  # the optional view extra, loaded only for --html
+
+        require_viser()  # its absence is said before the flight
     result = run_eval(policy, track, crash_means_zero=crash_means_zero, airframe=model)
     data = result.to_dict()
     if png:
-        from pathlib import Path
-
-        from hexsitl.env.factory import resolve_inputs
-        from hexsitl.learning.artifacts import TRACK
         from hexsitl.tracks.plot import save_track_png
 
-        trk = track
-        if trk is None:
-            p = Path(policy)
-            if p.suffix == ".onnx":
-                from hexsitl.policy.onnx import OnnxPolicy
-
-                trk = OnnxPolicy(p).track
-            else:
-                trk = str(p / TRACK)
-        _, trk = resolve_inputs("hexacopter", trk)
+        trk = result.flight.track if result.flight is not None else _track_of(policy, track)
         with output_file(png, force=force, suffixes=PNG) as tmp:
             save_track_png(trk, tmp, trajectory=result.trajectory, speeds=result.speeds, subtitle=_outcome(result),
                            dt=result.dt)
         data["png"] = png
-    emit(data, as_json, lambda d: click.echo(
-        f"gates {d['gates']}  lap time {d['lap_time'] if d['lap_time'] is None else round(d['lap_time'], 2)} s  "
-        f"max reward {d['max_reward'] if d['max_reward'] is None else round(d['max_reward'], 2)}  "
-        f"crashed {d['crashed']} ({d['crash']})"))
+    if html:
+        from hexsitl.view.evaluation import write_evaluation_replay  # viser: the view extra
+
+        with output_file(html, force=force, suffixes=HTML) as tmp:
+            write_evaluation_replay(result, tmp)
+        data["html"] = html
+    emit(data, as_json, _say)
+
+
+def _say(d: dict) -> None:
+    click.echo(f"gates {d['gates']}  lap time {d['lap_time'] if d['lap_time'] is None else round(d['lap_time'], 2)} s"
+               f"  max reward {d['max_reward'] if d['max_reward'] is None else round(d['max_reward'], 2)}  "
+               f"crashed {d['crashed']} ({d['crash']})")
+    for key, what in (("png", "trajectory"), ("html", "3-D replay")):
+        if key in d:
+            click.echo(f"{what} -> {d[key]}")
+
+
+def _track_of(policy, track):
+    """The Track flown: `track`, else the policy's training track (for a result that carries no flight)."""
+    from pathlib import Path
+
+    from hexsitl.env.factory import resolve_inputs
+    from hexsitl.learning.artifacts import TRACK
+
+    if track is None:
+        p = Path(policy)
+        if p.suffix == ".onnx":
+            from hexsitl.policy.onnx import OnnxPolicy
+
+            track = OnnxPolicy(p).track
+        else:
+            track = str(p / TRACK)
+    return resolve_inputs("hexacopter", track)[1]
 
 
 def _outcome(result) -> str:

@@ -220,6 +220,90 @@ def test_viser_loads_only_for_a_view_and_its_absence_names_the_extra():
     assert "pip install 'hexsitl[view]'" in done.stdout
 
 
+NO_VIEW_UNASKED = """
+import importlib.util, json, socket, sys, threading
+
+started = []
+_start = threading.Thread.start
+
+
+def start(self):  # every thread anyone starts, with the module of what it runs
+    target = getattr(self, "_target", None)
+    started.append(getattr(target, "__module__", None) or type(self).__module__)
+    _start(self)
+
+
+threading.Thread.start = start
+from hexsitl.cli.main import main
+from hexsitl.learning import evaluate
+
+
+def cli(*argv):
+    try:
+        main(list(argv))
+    except SystemExit as exc:
+        assert exc.code == 0, (argv, exc.code)
+
+
+def seen():
+    return {"viser": sorted(m for m in sys.modules if m == "viser" or m.startswith("viser.")),
+            "view_threads": [m for m in started if m and (m.startswith("viser") or m.startswith("hexsitl.view"))]}
+
+
+POLICY = sys.argv[1]
+assert evaluate(POLICY).flight is not None  # the library path
+cli("evaluate", POLICY, "--png", "flight.png", "--json")
+if importlib.util.find_spec("pymavlink") is not None:  # a short SITL session with a ground-station link
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    cli("sitl", "--policy", POLICY, "--gcs", f"udpout:127.0.0.1:{port}", "--api", "none", "--speed", "max",
+        "--duration", "1")
+unasked = seen()
+cli("evaluate", POLICY, "--html", "flight.html", "--json")  # asked for: the same check sees viser now
+print(json.dumps({"unasked": unasked, "asked": seen()}))
+"""
+
+
+def test_evaluate_and_sitl_load_no_view_unless_asked(tmp_path):
+    """`evaluate` (library and CLI) and `sitl` neither import viser nor start a view thread without --html
+    (or a view); with --html the same check finds viser loaded and its server's thread, and the replay written."""
+    import sys
+    from pathlib import Path
+
+    policy = str(Path(POLICY).resolve())
+    done = subprocess.run([sys.executable, "-c", NO_VIEW_UNASKED, policy], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path, env={**__import__("os").environ, "HOME": str(tmp_path)})
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert seen["unasked"] == {"viser": [], "view_threads": []}
+    assert "viser" in seen["asked"]["viser"] and seen["asked"]["view_threads"]  # the check sees both when there
+    assert read_replay(tmp_path / "flight.html")["durationSeconds"] == pytest.approx(11.99)
+
+
+def test_evaluate_html_writes_the_evaluation_flight(tmp_path, race, capsys):
+    out = tmp_path / "eval.html"
+    with pytest.raises(SystemExit) as done:
+        main(["evaluate", POLICY, "--html", str(out), "--json"])
+    assert done.value.code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["html"] == str(out) and report["gates"] == race.result.gates
+    rec = read_replay(out)
+    f = race.flight
+    assert rec["durationSeconds"] == pytest.approx(f.duration, abs=1e-9)
+    np.testing.assert_allclose(_body_updates(rec, "SetPositionMessage")[-1][1]["position"], f.positions[-1])
+    hud = [m for _, m in rec["messages"] if m.get("name") == "/hud"]
+    assert hud[0]["props"]["text"] == f"{race.result.gates} gates, lap {race.result.lap_time:.2f} s"
+    texts = [m["updates"]["text"] for m in hud if m["type"] == "SceneNodeUpdateMessage"]
+    assert [t.split("   ")[-1] for t in texts] == [f"gate {g}" for g in race.targets[resample(f, 25.0)]]
+    with pytest.raises(SystemExit) as done:  # an existing file is refused before the flight
+        main(["evaluate", POLICY, "--html", str(out)])
+    assert done.value.code == 2 and "exists" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as done:
+        main(["evaluate", POLICY, "--html", str(tmp_path / "eval.png")])
+    assert done.value.code == 2 and ".html" in capsys.readouterr().err
+
+
 # ---- browser tier -------------------------------------------------------------------------------------
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -22,6 +22,7 @@ from hexsitl.tracks.track import Track
 from hexsitl.ulog_flight import trajectory_to_ulog
 from hexsitl.ulog_topics import NavState, Pilot
 from hexsitl.view.flight import ViewFlight
+from hexsitl.view.replay import write_replay
 
 
 @dataclass(frozen=True)
@@ -68,8 +69,6 @@ def write_evaluation_replay(result: EvalResult, out, *, optimal=None, fps: float
     optimal: (times (K,), positions (K, 3) NED) of a second trajectory drawn beside it (e.g. the
     body's time-optimal one), or None. title: beside the body (default: gates and lap time).
     """
-    from hexsitl.view.replay import write_replay  # viser, the optional view extra, loads with it
-
     ev = flight_of(result)
     return write_replay(ev.flight, ev.airframe, ev.track, out, optimal=optimal, fps=fps,
                         title=title if title is not None else race_title(result))
