@@ -45,11 +45,18 @@ def _speed(value: str | None) -> float | None:
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
               help="New flight log (JSON lines, written live); parameters persist next to it.")
 @force_option("the --log file")
+@click.option("--log-dir", default="log", show_default=True,
+              help="ULog folder: one PX4-style flight log per arming, DIR/YYYY-MM-DD/HH_MM_SS.ulg (UTC), served "
+                   "to ground stations' log download. '' disables it, as --no-ulog does.")
+@click.option("--no-ulog", is_flag=True, default=False, help="Write no ULog flight logs.")
+@click.option("--ulog-rate", type=Finite(min=1, max=1000), default=50.0, show_default=True,
+              help="ULog samples per second of simulated time (the control rate caps it).")
 @click.option("--duration", type=Finite(min=0), default=None, help="Stop after this many simulated seconds.")
 @click.option("--pilot", type=click.Choice(["auto", "policy", "model"]), default=None,
               help="Who flies missions (sets HX_PILOT): auto = the policy where it was trained, the model-based "
                    "controller elsewhere. Default: auto (or the persisted HX_PILOT).")
-def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, force, duration, pilot):
+def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, force, log_dir, no_ulog, ulog_rate,
+         duration, pilot):
     """Run the SITL vehicle until interrupted (Ctrl-C)."""
     from hexsitl.sitl.builder import build_server
     from hexsitl.sitl.geo import Home
@@ -60,7 +67,8 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
     links = {k: (None if v is None or v.lower() == "none" else v) for k, v in (("gcs", gcs), ("api", api))}
     server = build_server(policy, model=model, track=track, gcs=links["gcs"], api=links["api"],
                           home=Home.parse(home), speed=_speed(speed), signing_key=signing_key,
-                          log=log_path, status=StatusLine(), pilot_mode=pilot)
+                          log=log_path, status=StatusLine(), pilot_mode=pilot,
+                          log_dir=None if no_ulog or not log_dir else Path(log_dir), ulog_rate=ulog_rate)
     previous = signal.signal(signal.SIGTERM, lambda *_: server.stop())
     v = server.vehicle
     click.echo(f"hexsitl sitl: {v.sim.airframes[0].name} ({v.n} rotors, {v.physics.value} physics, "
@@ -71,6 +79,8 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
         verdict = (f"passed ({gates} in {check.flown:g} s)" if check.ok else
                    f"FAILED, {check.reason} (auto: the model-based controller flies; policy: arming refused)")
         click.echo(f"policy preflight check: {verdict}", err=True)
+    if server.recorder is not None:
+        click.echo(f"flight logs (ULog, one per arming): {server.recorder.log_dir}/", err=True)
     try:
         server.run(duration)
     except KeyboardInterrupt:

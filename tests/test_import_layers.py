@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: floor of each part of hexsitl (installed names: models/ is hexsitl.models, ...); unlisted: the core, 0
 FLOORS = {"simulator": 1, "env": 1, "flight": 1, "metrics": 1, "policy": 2, "learning": 3, "exporters": 4,
           "sitl": 5, "evolution": 6, "reports": 6, "view": 6, "optimal": 6, "demo": 6, "bench": 6,
-          "ulog_flight": 6, "cli": 7, "__main__": 8}
+          "ulog_flight": 5, "cli": 7, "__main__": 8}  # ulog_flight: beside the SITL (its recorder writes with it)
 SOURCES = ("hexsitl", "models", "tracks", "exporters", "cli")
 
 

@@ -50,7 +50,7 @@ def started(monkeypatch):
 def test_flies_the_policy_track_and_lands(started):
     r = fly_mission(POLICY)  # the track comes from the policy's metadata: circle
     assert isinstance(r, MissionFlight) and r.track == "circle"
-    assert r.heartbeat == VehicleIdentity(type=13, autopilot=0, sysid=1, compid=1)  # HEXAROTOR, GENERIC
+    assert r.heartbeat == VehicleIdentity(type=13, autopilot=12, sysid=1, compid=1)  # HEXAROTOR, PX4
     assert r.takeoff_altitude == pytest.approx(2.0, abs=0.2)
     assert r.gates_reached >= 4 and r.gate_seqs[:4] == (0, 1, 2, 3) and r.gates_reached == len(r.gate_seqs)
     assert r.landed and r.disarmed and abs(r.final_altitude) < 0.05
@@ -60,7 +60,7 @@ def test_flies_the_policy_track_and_lands(started):
     assert sum(e.startswith("gate reached") for e in r.events) == r.gates_reached
     d = r.to_dict()
     assert json.loads(json.dumps(d)) == d and d["gate_seqs"] == list(r.gate_seqs)  # JSON-friendly
-    assert d["heartbeat"] == {"type": 13, "autopilot": 0, "sysid": 1, "compid": 1}
+    assert d["heartbeat"] == {"type": 13, "autopilot": 12, "sysid": 1, "compid": 1}
     assert [p.pid for p in started] == [r.pid] and _gone(r.pid)
 
 

@@ -48,7 +48,7 @@ def test_pymavlink_flow(tmp_path):
         gcs = Gcs(port)
         hb = gcs.heartbeat()
         assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
-        assert (hb.type, hb.autopilot) == (13, 0)  # HEXAROTOR, GENERIC
+        assert (hb.type, hb.autopilot) == (13, 12)  # HEXAROTOR, PX4
         assert (hb.custom_mode >> 16) & 0xFF == 4 and (hb.custom_mode >> 24) == HOLD
         assert hb.get_msgbuf()[0] == 0xFD  # MAVLink 2 frame
 
@@ -258,3 +258,49 @@ def test_cli_errors_are_one_line(tmp_path):
     bad.write_bytes(b"not onnx")
     r = subprocess.run(cmd[:5] + [str(bad)] + cmd[8:], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "bad.onnx" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_px4_identity_modes_decoded_as_px4_ground_stations_do():
+    """MAV_AUTOPILOT_PX4, AUTOPILOT_VERSION as PX4 packs it with the vehicle's real capabilities, and every
+    mode decoded by pymavlink's PX4 rules (mode_string_v10) and set through its PX4 mode map (px4_map)."""
+    from pymavlink import mavutil
+
+    from hexsitl import __version__
+
+    with run_sitl() as (proc, port, _):
+        gcs = Gcs(port)
+        hb = gcs.heartbeat()
+        assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4 and hb.base_mode & 1  # CUSTOM_MODE_ENABLED
+        assert mavutil.mode_string_v10(hb) == "LOITER"  # PX4's name of Hold
+        gcs.m.mav.command_long_send(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)  # REQUEST_MESSAGE AUTOPILOT_VERSION
+        av = gcs.recv("AUTOPILOT_VERSION", 5)
+        m = mavutil.mavlink
+        assert av.capabilities == (m.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                                   | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | m.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                                   | m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)  # no FTP, fence, PARAM_FLOAT
+        sw = av.flight_sw_version
+        assert (sw >> 24, (sw >> 16) & 0xFF, (sw >> 8) & 0xFF, sw & 0xFF) == (1, 15, 0, 255)  # PX4 v1.15.0 official
+        mw = av.middleware_sw_version
+        assert ".".join(str((mw >> s) & 0xFF) for s in (24, 16, 8)) == ".".join(__version__.split(".")[:3])
+
+        assert gcs.upload(track_items(load_track("circle"), Home())) == 0
+        assert gcs.command(400, 1) == 0
+
+        def enter(name, settle=None):
+            base, main, sub = mavutil.px4_map[name]  # what MAVProxy / pymavlink tools send for PX4
+            assert gcs.command(176, base, main, sub) == 0
+            hb = gcs.recv("HEARTBEAT", 20, lambda h: mavutil.mode_string_v10(h) == (settle or name))
+            assert hb is not None, name
+            return hb
+
+        enter("TAKEOFF", settle="TAKEOFF")
+        assert mavutil.mode_string_v10(gcs.wait_mode(HOLD, armed=True, timeout=30)) == "LOITER"  # takeoff done
+        enter("MISSION")
+        assert gcs.recv("MISSION_ITEM_REACHED", 20) is not None
+        enter("LOITER")
+        enter("RTL")
+        enter("LAND")
+        assert gcs.wait_disarmed(timeout=60) is not None
+        gcs.close()
+        err = stop(proc)
+    assert "handler errors 0" in err

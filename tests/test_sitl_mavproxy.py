@@ -2,9 +2,11 @@
 
 MAVProxy runs headless with its commands written to its standard input (`wp load`, `arm
 throttle`, `takeoff`, `mode N`); a pymavlink listener on MAVProxy's `--out` port checks what the
-vehicle reports through it. MAVProxy has no mode names for a generic autopilot, so modes are set
-by their PX4 custom_mode number (`mode 67371008` = AUTO.MISSION), which it sends as
-MAV_CMD_DO_SET_MODE with the custom mode in param2.
+vehicle reports through it. The vehicle identifies as PX4, so MAVProxy takes PX4's mode map
+(`MISSION`, `LOITER`, ... in its mode list); its `mode NAME` command for PX4 fails inside
+pymavlink 2.4.50 (`set_mode_px4` packs the map's tuple: struct.error), and `mode NUMBER` sends the
+number as base_mode, so modes are set as PX4 users of MAVProxy do it, with the command itself:
+`long DO_SET_MODE 1 4 4` (custom mode enabled, main AUTO, sub MISSION).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from hexsitl.sitl.params import PARAMS  # noqa: E402
 from hexsitl.tracks import load_track  # noqa: E402
 
 pytestmark = pytest.mark.integration
-MODE = {"mission": (4 << 16) | (4 << 24), "hold": (4 << 16) | (3 << 24), "land": (4 << 16) | (6 << 24)}
+MODE = {"mission": "long DO_SET_MODE 1 4 4", "hold": "long DO_SET_MODE 1 4 3", "land": "long DO_SET_MODE 1 4 6"}
 
 
 def write_waypoints(path: Path, track, home: Home) -> None:
@@ -89,8 +91,11 @@ def test_mavproxy_flow(tmp_path):
         mp = MavProxy(port, out_port, tmp_path)
         try:
             hb = observer.heartbeat(timeout=40)
-            assert (hb.type, hb.autopilot) == (13, 0)
+            assert (hb.type, hb.autopilot) == (13, 12)  # HEXAROTOR, PX4
             mp.wait_for("Detected vehicle 1:1", 20)
+            mp.send("mode")  # no argument: MAVProxy lists the mode names of the autopilot it detected
+            assert {"MISSION", "LOITER", "RTL", "LAND", "TAKEOFF"} <= set(
+                mp.wait_for("Available modes:").split(":", 1)[1].replace(",", " ").split())
             mp.send("param fetch")
             mp.wait_for(f"Received {len(PARAMS)} parameters", 20)
             mp.send("param show MIS_TAKEOFF_ALT")
@@ -108,7 +113,7 @@ def test_mavproxy_flow(tmp_path):
             time.sleep(0.3)
             pos = observer.recv("GLOBAL_POSITION_INT", 5)
             assert pos.relative_alt / 1000 == pytest.approx(2.0, abs=0.2)
-            mp.send(f"mode {MODE['mission']}")
+            mp.send(MODE["mission"])
             reached = []
             end = time.monotonic() + 30
             while len(reached) < 4 and time.monotonic() < end:
@@ -116,9 +121,9 @@ def test_mavproxy_flow(tmp_path):
                 if msg is not None:
                     reached.append(msg.seq)
             assert reached[:4] == [0, 1, 2, 3]
-            mp.send(f"mode {MODE['hold']}")
+            mp.send(MODE["hold"])
             assert observer.wait_mode(3, armed=True) is not None
-            mp.send(f"mode {MODE['land']}")
+            mp.send(MODE["land"])
             mp.wait_for("DISARMED", 30)
             assert observer.wait_disarmed(10) is not None
         finally:

@@ -44,6 +44,7 @@ mm = _example()
 async def _session(policy, body, extra=()):
     """Start the vehicle at --speed max, connect MAVSDK, run `body(system)`, stop; (result, stderr)."""
     port = mm.free_port()
+    extra = list(extra) if "--log-dir" in extra else [*extra, "--no-ulog"]  # no log/ in the tests' cwd
     proc = mm.start_vehicle(policy, port, "max", extra)
     mavsdk = None
     try:
@@ -177,3 +178,52 @@ def test_mavsdk_undertrained_policy_refused_then_flown_model_based(tmp_path):
     assert _pilots(log) == {"model-based"}
     assert "handler errors 0" in err
     assert math.isfinite(flow["times"]["disarmed"])
+
+
+def test_mavsdk_flight_modes_and_log_download(tmp_path):
+    """MAVSDK's PX4 flight-mode names for every mode flown, then its LogFiles plugin lists the flight's
+    ULog and downloads it byte for byte (the messages of QGroundControl's Log Download)."""
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.log_files import LogFilesAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    logs = tmp_path / "log"
+    out = tmp_path / "downloaded.ulg"
+
+    async def body(system):
+        action, telemetry = ActionAsync(system), TelemetryAsync(system)
+        modes: list = []
+
+        async def listen():
+            async for mode in telemetry.subscribe_flight_mode():
+                if not modes or modes[-1] != mode.name:
+                    modes.append(mode.name)
+        listener = asyncio.ensure_future(listen())
+        await mm._first(telemetry.subscribe_health(), lambda h: h.is_global_position_ok, 30)
+        await action.set_takeoff_altitude(2.0)
+        await action.arm()
+        await action.takeoff()
+        await mm._first(telemetry.subscribe_flight_mode(), lambda m: m.name == "HOLD" and "TAKEOFF" in modes, 60)
+        flow = await mm.fly(system, mm.square_items())  # MISSION, HOLD, RETURN_TO_LAUNCH
+        await action.arm()
+        await action.takeoff()
+        await mm._first(telemetry.subscribe_flight_mode(), lambda m: m.name == "HOLD" and modes.count("TAKEOFF") > 1,
+                        60)
+        await action.land()
+        await mm._first(telemetry.subscribe_armed(), lambda a: not a, 120)
+        listener.cancel()
+        files = LogFilesAsync(system)
+        entries = await files.get_entries()
+        async for _result, _progress in files.download_log_file(entries[-1], str(out)):
+            pass
+        return modes, flow, entries
+
+    (modes, flow, entries), err = asyncio.run(_session(POLICY, body, ["--log-dir", str(logs)]))
+    assert "handler errors 0" in err
+    assert flow["finished"] is True
+    for name in ("HOLD", "TAKEOFF", "MISSION", "RETURN_TO_LAUNCH", "LAND"):
+        assert name in modes, modes
+    written = sorted(logs.rglob("*.ulg"))
+    assert len(entries) == len(written) == 2  # one log per arming: the mission flight, the hop
+    assert [e.size_bytes for e in entries] == [p.stat().st_size for p in written]
+    assert out.read_bytes() == written[-1].read_bytes()

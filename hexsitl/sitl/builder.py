@@ -15,10 +15,12 @@ from hexsitl.sitl.flightlog import FlightLog
 from hexsitl.sitl.geo import Home
 from hexsitl.sitl.leg_plan import PilotMode
 from hexsitl.sitl.link import Endpoint, Link, load_signing_key
+from hexsitl.sitl.log_protocol import LogProtocol
 from hexsitl.sitl.mission import MIN_GATE_ALTITUDE, Mission
 from hexsitl.sitl.mission_protocol import MissionProtocol
 from hexsitl.sitl.params import ParamProtocol, ParamStore
 from hexsitl.sitl.policy_pilot import OnnxPilot
+from hexsitl.sitl.recorder import UlogRecorder
 from hexsitl.sitl.server import Server, ServerConfig
 from hexsitl.sitl.telemetry import Telemetry
 from hexsitl.sitl.vehicle import Vehicle
@@ -26,6 +28,8 @@ from hexsitl.tracks import load_track
 
 DEFAULT_GCS = "udpout:127.0.0.1:14550"
 DEFAULT_API = "udpout:127.0.0.1:14540"
+#: the ULog folder of `hexsitl sitl`: PX4 SITL's own, `log/` in the directory it runs in
+DEFAULT_LOG_DIR = "log"
 
 
 def params_path_for(log) -> Path | None:
@@ -65,7 +69,8 @@ def resolve_mission(track, info: PolicyMetadata, home: Home):
 
 def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, api: str | None = DEFAULT_API,
                  home: Home | None = None, speed: float | None = None, signing_key=None, log=None,
-                 status=None, config: ServerConfig | None = None, pilot_mode: str | None = None) -> Server:
+                 status=None, config: ServerConfig | None = None, pilot_mode: str | None = None,
+                 log_dir=None, ulog_rate: float = 50.0) -> Server:
     """Load everything, check it early, and return a ready Server (sockets open, not running).
 
     Args:
@@ -75,7 +80,8 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
         home: Home (default 52.334 N, 4.865 E, 0 m). speed: real-time factor, 0 = max, None = the
             persisted HX_SIM_SPEED. signing_key: key file. log: flight log file (JSON lines); the
             parameters persist next to it. pilot_mode: "auto", "policy" or "model" (HX_PILOT), None =
-            the persisted value.
+            the persisted value. log_dir: the ULog folder (one PX4-style .ulg per armed flight,
+            served by the log protocol); None: no ULog. ulog_rate: ULog samples per simulated second.
     """
     home = home if home is not None else Home()
     pilot = OnnxPilot(policy)
@@ -108,5 +114,11 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
             link.close()
         raise
     flight_log = FlightLog(log) if log is not None else None
+    recorder = log_protocol = None
+    if log_dir is not None:
+        rec = UlogRecorder(vehicle, log_dir, home, rate_hz=ulog_rate, ver_sw=f"hexsitl {__version__}",
+                           airframe=airframe)
+        vehicle.observer = recorder = rec
+        log_protocol = LogProtocol(log_dir, active=lambda: rec.path)
     return Server(vehicle, links, telemetry, params, ParamProtocol(params), missions, home,
-                  config=config, flight_log=flight_log, status=status)
+                  config=config, flight_log=flight_log, status=status, recorder=recorder, log_protocol=log_protocol)

@@ -271,6 +271,42 @@ class GroundStation:
         self.mav.mission_ack_send(SYSTEM_ID, COMPONENT_ID, MISSION_ACCEPTED, 0)
         return items
 
+    def log_entries(self, timeout: float = 5.0) -> list:
+        """LOG_REQUEST_LIST: the LOG_ENTRY messages, in id order ([] without an answer; one entry
+        with num_logs 0 when the vehicle has no logs)."""
+        self.mav.log_request_list_send(SYSTEM_ID, COMPONENT_ID, 0, 0xFFFF)
+        entries: dict = {}
+        first = self.recv("LOG_ENTRY", timeout)
+        while first is not None:
+            entries[first.id] = first
+            if first.num_logs == 0 or len(entries) >= first.num_logs:
+                break
+            first = self.recv("LOG_ENTRY", 1.0)
+        return [entries[k] for k in sorted(entries)]
+
+    def download_log(self, log_id: int, size: int, timeout: float = 60.0, chunk: int = 90 * 512) -> bytes | None:
+        """LOG_REQUEST_DATA of log `log_id` (`size` bytes), in requests of `chunk` bytes, each
+        re-requested from its first missing byte until complete; the bytes, or None on timeout.
+        Ends with LOG_REQUEST_END."""
+        data = bytearray(size)
+        have = 0
+        end = time.monotonic() + timeout
+        while have < size and time.monotonic() < end:
+            want = min(chunk, size - have)
+            self.mav.log_request_data_send(SYSTEM_ID, COMPONENT_ID, log_id, have, want)
+            got: dict = {}
+            while sum(got.values()) < want:
+                msg = self.recv("LOG_DATA", 1.0, lambda m: m.id == log_id)
+                if msg is None or msg.count == 0:
+                    break
+                if have <= msg.ofs < have + want:
+                    data[msg.ofs:msg.ofs + msg.count] = bytes(msg.data[:msg.count])
+                    got[msg.ofs] = msg.count
+            while have in got:  # the contiguous prefix received
+                have += got[have]
+        self.mav.log_request_end_send(SYSTEM_ID, COMPONENT_ID)
+        return bytes(data) if have >= size else None
+
     # ---- steps: raise unless the vehicle did it ----------------------------------------------------
     def command(self, what: str, command: int, *params: float) -> None:
         """COMMAND_LONG to the vehicle, retried until its COMMAND_ACK; raises unless ACCEPTED."""
@@ -418,7 +454,7 @@ def _check_flight(gates: int, takeoff_alt: float) -> None:
 
 def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float = 2.0, timeout_s: float = 90.0,
                 speed="max", home: Home | None = None, mission_s: float | None = None,
-                log=None) -> MissionFlight:
+                log=None, ulog_dir=None) -> MissionFlight:
     """Fly `gates` gates of `track` with the ONNX policy on a `hexsitl sitl` subprocess, then land.
 
     Args:
@@ -433,6 +469,7 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
             error); None waits for `gates` until the flight's timeout.
         log: a new file for the vehicle's JSON-lines flight log (`hexsitl sitl --log`; its
             parameters persist beside it as LOG.params.toml); None writes none.
+        ulog_dir: the vehicle's ULog folder (`hexsitl sitl --log-dir`); None: no ULog.
 
     Returns the MissionFlight, its process fields filled (the subprocess is already stopped).
     Raises SitlError when a step times out, is refused, or the vehicle process exits early.
@@ -455,6 +492,7 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
             extra = ["--home", f"{home.lat!r},{home.lon!r},{home.alt!r}"]
             if log is not None:
                 extra += ["--log", str(log)]
+            extra += ["--no-ulog"] if ulog_dir is None else ["--log-dir", str(ulog_dir)]
             proc = launch_vehicle(policy, gs.port, *extra, speed=speed_arg, stderr=stderr)
             gs.proc, gs.log, gs.deadline = proc, stderr, t0 + timeout_s
             gs.note(f"started hexsitl sitl (pid {proc.pid}, speed {speed_arg})")

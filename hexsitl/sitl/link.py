@@ -31,7 +31,8 @@ MAX_FRAME_ATTEMPTS = 16  # candidate frames tried per datagram before the rest i
 #: messages accepted unsigned when signing is on: they read, never change the vehicle
 READ_ONLY = ("HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "MISSION_REQUEST_LIST",
              "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "REQUEST_DATA_STREAM",
-             "SYSTEM_TIME", "TIMESYNC", "RADIO_STATUS")
+             "SYSTEM_TIME", "TIMESYNC", "RADIO_STATUS", "LOG_REQUEST_LIST", "LOG_REQUEST_DATA",
+             "LOG_REQUEST_END")
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
 """Flight modes of the SITL vehicle and their PX4-layout custom_mode encoding.
 
-custom_mode = main << 16 | sub << 24 (PX4 px4_custom_mode; MAVSDK decodes a generic autopilot
-this way). Every mode the vehicle flies is an AUTO (main 4) sub mode.
+custom_mode = main << 16 | sub << 24 (PX4's px4_custom_mode), with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+in base_mode; the vehicle identifies as MAV_AUTOPILOT_PX4, so QGroundControl, pymavlink
+(`mavutil.mode_string_v10`), MAVProxy and MAVSDK decode these as PX4's modes. Every mode the
+vehicle flies is an AUTO (main 4) sub mode.
 """
 
 from __future__ import annotations

@@ -44,11 +44,13 @@ class Server:
     """Runs a Vehicle behind MAVLink links. Build with `hexsitl.sitl.builder.build_server`."""
 
     def __init__(self, vehicle, links, telemetry, params, param_protocol, mission_protocol, home,
-                 config: ServerConfig | None = None, flight_log=None, status=None):
+                 config: ServerConfig | None = None, flight_log=None, status=None, recorder=None,
+                 log_protocol=None):
         self.vehicle, self.links, self.telemetry, self.home = vehicle, list(links), telemetry, home
         self.params, self.param_protocol, self.mission_protocol = params, param_protocol, mission_protocol
         self.config = config if config is not None else ServerConfig()
         self.flight_log, self.status = flight_log, status
+        self.recorder, self.log_protocol = recorder, log_protocol  # the ULog recorder and log download
         self.streams = {id(link): Streams() for link in self.links}
         self.handler_errors = 0
         self.running = False
@@ -82,6 +84,9 @@ class Server:
                 link.send(self.telemetry.build(msg_id))
         if self.flight_log is not None:
             self.flight_log.sample(self.vehicle)
+        if self.log_protocol is not None:
+            for link, msg in self.log_protocol.poll(wall):
+                link.send(msg)
         if self.status is not None and wall - self._last_status >= self.config.status_interval:
             self._last_status = wall
             self.status(self)
@@ -155,9 +160,24 @@ class Server:
                        "MISSION_CLEAR_ALL": lambda: self.mission_protocol.on_clear(msg)}.get(kind)
             if handler is not None:
                 self._apply_mission_reply(link, handler())
+            elif kind.startswith("LOG_") and self.log_protocol is not None:
+                self._handle_log(link, msg, kind)
             elif kind == "MISSION_SET_CURRENT":
                 self.vehicle.set_current(msg.seq)
                 self._broadcast(self.telemetry.build(self.telemetry.m.MAVLINK_MSG_ID_MISSION_CURRENT))
+
+    def _handle_log(self, link, msg, kind: str) -> None:
+        """LOG_REQUEST_LIST / LOG_REQUEST_DATA / LOG_REQUEST_END / LOG_ERASE (log_protocol.py)."""
+        lp = self.log_protocol
+        if kind == "LOG_REQUEST_LIST":
+            for r in lp.on_request_list(msg):
+                link.send(r)
+        elif kind == "LOG_REQUEST_DATA":
+            lp.on_request_data(msg, link)
+        elif kind == "LOG_REQUEST_END":
+            lp.on_request_end(msg)
+        elif kind == "LOG_ERASE":
+            lp.on_erase(msg)
 
     def _send_params(self, link, answer) -> None:
         replies, note = answer
@@ -211,3 +231,5 @@ class Server:
             link.close()
         if self.flight_log is not None:
             self.flight_log.close()
+        if self.recorder is not None:
+            self.recorder.close()

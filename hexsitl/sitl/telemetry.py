@@ -17,14 +17,25 @@ from hexsitl.sitl.mavlink import dialect
 from hexsitl.sitl.modes import FlightMode
 
 WALL_RATE_CAP = 5.0
-MAV_TYPE_HEXAROTOR, MAV_AUTOPILOT_GENERIC = 13, 0
+MAV_TYPE_HEXAROTOR = 13
+#: the vehicle identifies as PX4: ground stations pick their PX4 plugin (mode names, parameter
+#: groups, log download) by this field, and the vehicle speaks PX4's conventions (custom modes,
+#: bytewise INT32 parameters, its log protocol)
+MAV_AUTOPILOT_PX4 = 12
+#: the PX4 release whose MAVLink conventions the vehicle follows: AUTOPILOT_VERSION's
+#: flight_sw_version (hexsitl's own version goes in middleware_sw_version)
+PX4_VERSION = (1, 15, 0)
+FIRMWARE_VERSION_TYPE_OFFICIAL = 255
 # MAV_SYS_STATUS_SENSOR bits: 3D gyro, accel, mag, abs pressure, GPS, angular rate / attitude /
 # yaw / z / xy control, motor outputs, AHRS, battery, pre-arm check
 SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20 | 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x8000 | 0x200000 | 0x2000000
 PREARM = 0x10000000
-#: MISSION_FLOAT | PARAM_FLOAT | MISSION_INT | COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2: INT32
-#: parameters travel as their four bytes in the float field, as PX4 sends them (not C_CAST)
-CAPABILITIES = 1 | 2 | 4 | 8 | 16 | 8192
+#: MAV_PROTOCOL_CAPABILITY bits of what the vehicle really does: MISSION_FLOAT (1, MISSION_ITEM),
+#: MISSION_INT (4), COMMAND_INT (8), PARAM_ENCODE_BYTEWISE (16: INT32 parameters travel as their
+#: four bytes in the float field, as PX4 sends them) and MAVLINK2 (8192). Not PARAM_FLOAT (2:
+#: every parameter a plain float; PX4 does not set it either), FTP, fence, rally or offboard
+#: setpoints: the vehicle has none of them.
+CAPABILITIES = 1 | 4 | 8 | 16 | 8192
 
 DEFAULT_RATES = {  # message name -> Hz
     "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0, "BATTERY_STATUS": 1.0,
@@ -32,6 +43,12 @@ DEFAULT_RATES = {  # message name -> Hz
     "VFR_HUD": 4.0, "SERVO_OUTPUT_RAW": 10.0, "ATTITUDE": 50.0, "ATTITUDE_QUATERNION": 50.0,
     "LOCAL_POSITION_NED": 50.0, "GLOBAL_POSITION_INT": 50.0,
 }
+
+
+def pack_version(major: int, minor: int, patch: int, kind: int = FIRMWARE_VERSION_TYPE_OFFICIAL) -> int:
+    """A version as PX4 packs it into AUTOPILOT_VERSION: major << 24 | minor << 16 | patch << 8 | type
+    (FIRMWARE_VERSION_TYPE: 0 dev, 64 alpha, 128 beta, 192 rc, 255 official)."""
+    return (int(major) & 0xFF) << 24 | (int(minor) & 0xFF) << 16 | (int(patch) & 0xFF) << 8 | int(kind) & 0xFF
 
 
 def message_id(name: str) -> int:
@@ -85,14 +102,16 @@ class Streams:
 class Telemetry:
     """Builds telemetry messages from a Vehicle and its Home.
 
-    `build(msg_id)` returns the message or None for messages it cannot build; `flight_sw_version`
-    and `uid` go into AUTOPILOT_VERSION.
+    `build(msg_id)` returns the message or None for messages it cannot build. AUTOPILOT_VERSION
+    carries PX4_VERSION as flight_sw_version, `version` (hexsitl's) as middleware_sw_version, both
+    packed as PX4 packs them (`pack_version`), and `uid`.
     """
 
     def __init__(self, vehicle, home, uid: int = 0, version: tuple = (0, 1, 0)):
         self.v, self.home, self.uid = vehicle, home, int(uid) & 0xFFFFFFFFFFFFFFFF
         self.m = dialect()
-        self.sw_version = (version[0] << 24) | (version[1] << 16) | (version[2] << 8) | 255
+        self.sw_version = pack_version(*PX4_VERSION)
+        self.middleware_version = pack_version(*version[:3])
         self.boot_unix = None
         names = ["HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE", "BATTERY_STATUS", "SYSTEM_TIME",
                  "MISSION_CURRENT", "HOME_POSITION", "GPS_RAW_INT", "VFR_HUD", "SERVO_OUTPUT_RAW",
@@ -130,7 +149,7 @@ class Telemetry:
 
     # ---- builders -----------------------------------------------------------------------------
     def _heartbeat(self):
-        return self.m.MAVLink_heartbeat_message(MAV_TYPE_HEXAROTOR, MAV_AUTOPILOT_GENERIC, self.base_mode(),
+        return self.m.MAVLink_heartbeat_message(MAV_TYPE_HEXAROTOR, MAV_AUTOPILOT_PX4, self.base_mode(),
                                                 self.v.mode.custom_mode, self.system_status(), 3)
 
     def _sys_status(self):
@@ -209,7 +228,8 @@ class Telemetry:
                                                           cm[0], cm[1], cm[2], hdg)
 
     def _autopilot_version(self):
-        return self.m.MAVLink_autopilot_version_message(CAPABILITIES, self.sw_version, 0, 0, 0, [0] * 8, [0] * 8,
+        return self.m.MAVLink_autopilot_version_message(CAPABILITIES, self.sw_version, self.middleware_version, 0, 0,
+                                                        [0] * 8, [0] * 8,
                                                         [0] * 8, 0, 0, self.uid, [0] * 18)
 
     def status_text(self, severity: int, text: str):
