@@ -8,7 +8,8 @@ Bodies: N hover-feasible random genomes (6 arms, fixed seed) and N mutants of th
 (body, track) appends one JSON line to --out as it finishes; a rerun skips what is there, so a
 killed run resumes. At the end it prints the solve rate (converged and replaying in the
 simulator within 1 cm and 1 degree), the solve-time distribution (median, 95th percentile, max;
-the NLP build reported apart), and `hexsitl bench sim --quick --no-peers` for comparing machines.
+wall and process CPU, since a shared machine's load inflates wall time; the NLP build apart),
+the tracker's gates against the optimal fitness, and `hexsitl bench sim --quick --no-peers` for comparing machines.
 --refine re-solves each track's hexacopter with 2x the nodes per gate (the total time should move
 < 1 %); --thrust sweeps the hexacopter's maximum thrust (k_f x 0.6 .. 1.5) on circle and fits
 the steady lap time's exponent against thrust-to-weight (published: about -0.57).
@@ -174,6 +175,7 @@ def report(done: dict, args) -> None:
         rows = [r for r in solves if r["track"] == track]
         ok = [r for r in rows if r.get("converged") and r.get("validated")]
         t = np.array([r["solve_seconds"] for r in rows if r.get("solve_seconds") is not None])
+        cpu = np.array([r["solve_cpu_seconds"] for r in rows if r.get("solve_cpu_seconds") is not None])
         b = np.array([r["build_seconds"] for r in rows if r.get("build_seconds") is not None])
         fails = sorted({str(r.get("status", r.get("crash"))) for r in rows if r not in ok})
         tracked = [r["tracker_gates"] / r["fitness"] for r in ok if r.get("tracker_gates") is not None and r["fitness"]]
@@ -181,7 +183,8 @@ def report(done: dict, args) -> None:
             print(f"{track:>10}: tracker gates / optimal fitness: median {np.median(tracked):.2f}, "
                   f">= 0.95 in {sum(1 for x in tracked if x >= 0.95)}/{len(tracked)}")
         print(f"{track:>10}: solved {len(ok)}/{len(rows)} ({100 * len(ok) / max(len(rows), 1):.0f} %)  "
-              f"solve s median {np.median(t):.1f} p95 {np.percentile(t, 95):.1f} max {t.max():.1f}  "
+              f"solve wall s median {np.median(t):.1f} p95 {np.percentile(t, 95):.1f} max {t.max():.1f}  "
+              f"CPU s median {np.median(cpu):.1f} p95 {np.percentile(cpu, 95):.1f} max {cpu.max():.1f}  "
               f"build s median {np.median(b):.2f}  failures: {', '.join(fails) or 'none'}")
     thrust = sorted((r for (k, _, _), r in done.items() if k == "thrust" and r.get("steady_lap_time")),
                     key=lambda r: r["scale"])
