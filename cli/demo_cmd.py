@@ -114,6 +114,13 @@ class _Printer:
             crash = "crashed (" + r.crash.replace("_", " ") + ")" if r.crashed else "no crash"
             click.echo(f"evaluation flight (12 s from the start): {_gates(r.gates)}, {_lap(r.lap_time)}, "
                        f"{crash}; trajectory -> {shown / r.flight_drawing}")
+        elif step is Step.REPLAY:
+            if r.path is not None:
+                beside = " and its time-optimal trajectory" if r.optimal else ""
+                click.echo(f"3-D replay of the race{beside} -> {shown / r.path} ({r.frames} frames over "
+                           f"{r.duration:.2f} s of flight; opens in a browser, no network needed)")
+            else:
+                click.secho(f"no 3-D replay of the race: {r.skipped}", fg="yellow")
         elif step is Step.EXPORTS:
             click.echo(f"ONNX controller -> {shown / r.onnx} (flies {_gates(r.onnx_gates)} with onnxruntime)")
             if r.px4 is not None:

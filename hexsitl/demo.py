@@ -12,7 +12,8 @@ budget. The steps, in order (Step):
 3. EVOLUTION: a small run around the hexacopter with inheritance (docs/evolution.md), every body
    learning its controller with PPO, plus a fresh-seed retraining of the best body and baseline;
 4. BEST_BODY then FINAL_TRAINING: the best body, its controller trained on (as the paper's final
-   evaluations) and its 12 s evaluation flight;
+   evaluations) and its 12 s evaluation flight; REPLAY: that flight's 3-D replay (best-race.html,
+   hexsitl.view; skipped, with the reason, where viser is not installed);
 5. EXPORTS: ONNX controller (evaluated again with onnxruntime), PX4 parameters (when it
    hovers), FMU;
 6. SITL_FLIGHT: the ONNX policy as a MAVLink vehicle, raced from hexsitl.sitl.ground_station.
@@ -40,7 +41,7 @@ from hexsitl.exporters.fmu import export_fmu
 from hexsitl.exporters.onnx_export import export_onnx
 from hexsitl.exporters.px4 import export_px4
 from hexsitl.flight import fly_setpoints
-from hexsitl.learning import TrainConfig, evaluate, train
+from hexsitl.learning import EvalResult, TrainConfig, evaluate, train
 from hexsitl.learning.artifacts import AIRFRAME
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.hover import hover
@@ -48,9 +49,16 @@ from hexsitl.models.plot import save_airframe_png
 from hexsitl.sitl.ground_station import MissionFlight, fly_mission
 from hexsitl.tracks import Track
 from hexsitl.tracks.plot import save_track_png
+from hexsitl.view.deps import require_viser
+from hexsitl.view.evaluation import flight_of, race_title, write_evaluation_replay
+from hexsitl.view.flight import resample
 
 #: the model-based flight's setpoints (NED, m): 1 m north, then 1 m east and 1 m up
 SETPOINTS = ((0.0, 0.0, -1.0), (1.0, 0.0, -1.0), (1.0, 1.0, -2.0))
+#: the 3-D replay of the best body's race, in the output folder
+REPLAY_FILE = "best-race.html"
+#: frames per second of flight time in that replay
+REPLAY_FPS = 25.0
 
 
 @dataclass(frozen=True)
@@ -137,6 +145,7 @@ class Step(Enum):
     EVOLUTION = "evolution"
     BEST_BODY = "best body"
     FINAL_TRAINING = "final training"
+    REPLAY = "replay"
     EXPORTS = "exports"
     SITL_FLIGHT = "sitl flight"
 
@@ -224,6 +233,23 @@ class FinalTrainingResult:
 
 
 @dataclass(frozen=True)
+class ReplayResult:
+    """The 3-D replay of the best body's evaluation flight (hexsitl.view), or why there is none.
+
+    path: the .html file (None when skipped); frames: frames in it, at `fps` per second of flight
+    time, over `duration` s; optimal: whether a second trajectory (the body's time-optimal one)
+    is drawn beside the flight; skipped: the reason there is no replay (viser not installed), else None.
+    """
+
+    path: Path | None
+    frames: int
+    fps: float
+    duration: float
+    optimal: bool
+    skipped: str | None = None
+
+
+@dataclass(frozen=True)
 class ExportsResult:
     """The exported files: ONNX controller (and the gates it flies with onnxruntime), PX4 params (or None), FMU."""
 
@@ -237,6 +263,7 @@ class ExportsResult:
 class DemoResult:
     """What the demo did, one result per step; paths are relative to the output folder.
 
+    replay: the 3-D replay of the best body's race (its file `replay.path`, None when skipped);
     sitl: the SITL flight (hexsitl.sitl.ground_station.MissionFlight), None with `sitl` off;
     sitl_log: the vehicle's flight log of that flight, None without one.
     """
@@ -247,6 +274,7 @@ class DemoResult:
     evolution: EvolutionResult
     best: BestBodyResult
     final: FinalTrainingResult
+    replay: ReplayResult
     exports: ExportsResult
     sitl: MissionFlight | None
     sitl_log: Path | None = None
@@ -272,13 +300,21 @@ class DemoObserver:
 
 
 class _Run:
-    """One run's state: config, output folder (`out`, written into), observer and the results so far."""
+    """One run's state: config, output folder (`out`, written into), observer and the results so far.
+
+    final_evaluation: the final training's evaluation (EvalResult, with its flight), which the
+    replay draws without flying again; optimal: the best body's time-optimal trajectory (times
+    (K,), positions (K, 3) NED) for the replay to draw beside the race, None until a step before
+    REPLAY provides one (none does yet).
+    """
 
     def __init__(self, config: DemoConfig, out: Path, observer: DemoObserver):
         self.config, self.out, self.observer = config, out, observer
         self.track = Track.load(config.track)
         self.evolution_config = config.evolution_config()
         self.results: dict[Step, object] = {}
+        self.final_evaluation: EvalResult | None = None
+        self.optimal: tuple[np.ndarray, np.ndarray] | None = None
 
     def result(self, step: Step):
         return self.results[step]
@@ -338,10 +374,34 @@ def _final_training(run: _Run) -> FinalTrainingResult:
     train(run.result(Step.BEST_BODY).airframe, run.track, final, best_dir, init_from=selected)
     (best_dir / "evolution.json").write_bytes((selected / "evolution.json").read_bytes())
     ev = evaluate(best_dir)
+    run.final_evaluation = ev
     save_track_png(run.track, run.out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds, dt=ev.dt)
     return FinalTrainingResult(policy_dir=Path("best"), steps=int(final.steps or 0), threads=int(final.threads),
                                gates=ev.gates, lap_time=ev.lap_time, crashed=bool(ev.crashed),
                                crash=ev.crash if ev.crashed else None, flight_drawing=Path("best-flight.png"))
+
+
+def race_replay(result: EvalResult, folder: Path, name: str = REPLAY_FILE, *, optimal=None,
+                fps: float = REPLAY_FPS) -> ReplayResult:
+    """Write the 3-D replay of an evaluation's flight to the .html file `name` in `folder`; skipped
+    (nothing written, `skipped` says why) where viser, the view extra, is not installed.
+
+    optimal: (times (K,), positions (K, 3) NED) drawn beside the flight, or None.
+    """
+    flight = flight_of(result).flight
+    try:
+        require_viser()
+    except ConfigError as exc:
+        return ReplayResult(None, 0, fps, flight.duration, False, skipped=str(exc))
+    write_evaluation_replay(result, Path(folder) / name, optimal=optimal, fps=fps,
+                            title=f"best body: {race_title(result)}")
+    return ReplayResult(Path(name), len(resample(flight, fps)), fps, flight.duration, optimal is not None)
+
+
+def _replay(run: _Run) -> ReplayResult:
+    if run.final_evaluation is None:  # pragma: no cover - FINAL_TRAINING sets it
+        raise ConfigError("the replay needs the final training's evaluation flight")
+    return race_replay(run.final_evaluation, run.out, optimal=run.optimal)
 
 
 def _exports(run: _Run) -> ExportsResult:
@@ -371,6 +431,7 @@ _STEPS: dict[Step, Callable[[_Run], object]] = {
     Step.EVOLUTION: _evolution,
     Step.BEST_BODY: _best_body,
     Step.FINAL_TRAINING: _final_training,
+    Step.REPLAY: _replay,
     Step.EXPORTS: _exports,
     Step.SITL_FLIGHT: _sitl_flight,
 }
@@ -397,7 +458,8 @@ def run_steps(config: DemoConfig, out, observer: DemoObserver | None = None) -> 
     r = run.results
     return DemoResult(config=config, hexacopter=r[Step.HEXACOPTER], model_flight=r[Step.MODEL_FLIGHT],  # type: ignore[arg-type]
                       evolution=r[Step.EVOLUTION], best=r[Step.BEST_BODY],  # type: ignore[arg-type]
-                      final=r[Step.FINAL_TRAINING], exports=r[Step.EXPORTS],  # type: ignore[arg-type]
+                      final=r[Step.FINAL_TRAINING], replay=r[Step.REPLAY],  # type: ignore[arg-type]
+                      exports=r[Step.EXPORTS],  # type: ignore[arg-type]
                       sitl=r[Step.SITL_FLIGHT],  # type: ignore[arg-type]
                       sitl_log=Path(config.sitl_log) if config.sitl and config.sitl_log is not None else None)
 

@@ -2,12 +2,13 @@
 
 One run (module fixture) of every step: hexacopter, model-based flight, a real evolution (1 + 1
 bodies, one generation, one PPO rollout of 32 envs x 64 steps per training, one fresh seed),
-the final training, the ONNX / PX4 / FMU exports and the SITL flight over MAVLink from the
-ground station (3 simulated s of mission). It prints through the CLI's printer, so the
-command's output is checked from the same run. About half a minute on 2 busy cores; nothing
-here depends on how long it took. The tiny policies fly no gates in the evaluation flight; the
-SITL vehicle flies the legs of a policy that fails its preflight model-based, so its gates are
-whatever that flight reports, and the test checks they agree everywhere they are written.
+the final training, the 3-D replay of its evaluation flight, the ONNX / PX4 / FMU exports and
+the SITL flight over MAVLink from the ground station (3 simulated s of mission). It prints
+through the CLI's printer, so the command's output is checked from the same run. About half a
+minute on 2 busy cores; nothing here depends on how long it took. The tiny policies fly no gates
+in the evaluation flight; the SITL vehicle flies the legs of a policy that fails its preflight
+model-based, so its gates are whatever that flight reports, and the test checks they agree
+everywhere they are written.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import importlib.util
 import json
 import re
 import shutil
+import sys
 import zipfile
 from pathlib import Path
 
@@ -25,11 +27,13 @@ import pytest
 
 from hexsitl.cli.demo_cmd import _Printer
 from hexsitl.demo import (
+    REPLAY_FILE,
     SETPOINTS,
     DemoConfig,
     DemoObserver,
     DemoResult,
     Step,
+    race_replay,
     run_demo,
 )
 from hexsitl.errors import ConfigError, OutputError
@@ -135,6 +139,50 @@ def test_typed_results_are_sane(demo):
     assert (result.exports.px4 is not None) == result.best.hover_feasible
 
 
+@pytest.mark.skipif(importlib.util.find_spec("viser") is None, reason="the replay needs viser (the view extra)")
+def test_the_replay_carries_the_best_bodys_race(demo):
+    """The replay in the output folder, decoded, is the final training's evaluation flight of the best body."""
+    from hexsitl.learning import evaluate
+    from hexsitl.view.evaluation import flight_of
+    from hexsitl.view.flight import resample
+    from hexsitl.view.replay import BODY, read_replay
+
+    result, out, _, text = demo
+    r = result.replay
+    assert r.skipped is None and r.path == Path(REPLAY_FILE) and not r.optimal
+    ev = evaluate(out / result.final.policy_dir)  # deterministic: the flight the demo replayed
+    assert ev.gates == result.final.gates
+    f = flight_of(ev).flight
+    frames = resample(f, r.fps)
+    rec = read_replay(out / r.path)
+    assert r.frames == len(frames) and r.duration == pytest.approx(f.duration)
+    assert rec["durationSeconds"] == pytest.approx(f.duration, abs=1e-9)
+    np.testing.assert_allclose(sorted({t for t, _ in rec["messages"]}), f.times[frames], atol=1e-9)
+    moves = [m["position"] for _, m in rec["messages"] if m["type"] == "SetPositionMessage" and m["name"] == BODY]
+    np.testing.assert_allclose(moves[-1], f.positions[-1])  # where the race ended
+    names = {m.get("name") for _, m in rec["messages"]}
+    n = result.best.airframe.n_rotors  # the best body's rotors, no more
+    assert {f"{BODY}/rotor{i}" for i in range(n)} <= names and f"{BODY}/rotor{n}" not in names
+    assert {f"/track/gate{i}" for i in range(4)} <= names and "/trail" in names
+    title = next(m for _, m in rec["messages"] if m.get("name") == "/hud")["props"]["text"]
+    assert title.startswith(f"best body: {result.final.gates:.0f} gate")
+    assert f"3-D replay of the race -> {out / r.path} ({r.frames} frames over {r.duration:.2f} s" in text
+
+
+def test_the_replay_is_skipped_with_a_note_without_viser(tmp_path, monkeypatch):
+    from hexsitl.learning import evaluate
+
+    ev = evaluate(Path(__file__).parent / "fixtures" / "sitl_policy.onnx")
+    monkeypatch.setitem(sys.modules, "viser", None)  # as if the view extra were not installed
+    r = race_replay(ev, tmp_path)
+    assert r.path is None and r.frames == 0 and "pip install 'hexsitl[view]'" in r.skipped
+    assert list(tmp_path.iterdir()) == []
+    lines: list[str] = []
+    monkeypatch.setattr(click, "secho", lambda message="", **kw: lines.append(str(message)))
+    _Printer(TINY, tmp_path).step_done(Step.REPLAY, r)
+    assert lines == [f"no 3-D replay of the race: {r.skipped}"]
+
+
 def test_sitl_flight_agrees_with_its_log(demo):
     result, _, _, _ = demo
     s = result.sitl
@@ -169,7 +217,7 @@ def test_cli_printer_output(demo):
     assert f"{s.gates_reached} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: " \
            f"{result.final.gates}); landed True, disarmed True" in text
     assert f"training its controller on for {TINY.final_steps / 1e6:g} M steps" in text
-    assert text.count("generation ") >= 2 and "heartbeat {'type': 13, 'autopilot': 0, 'sysid': 1, 'compid': 1}" in text
+    assert text.count("generation ") >= 2 and "heartbeat {'type': 13, 'autopilot': 12, 'sysid': 1, 'compid': 1}" in text
 
 
 def test_defaults_are_the_demo_budget():

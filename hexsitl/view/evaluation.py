@@ -43,7 +43,7 @@ class EvaluationFlight:
 def race_title(result: EvalResult) -> str:
     """The replay's text beside the body for an evaluation: gates passed and the lap time."""
     lap = "" if result.lap_time is None else f", lap {result.lap_time:.2f} s"
-    return f"{result.gates} gates{lap}"
+    return f"{result.gates} gate{'' if result.gates == 1 else 's'}{lap}"
 
 
 def flight_of(result: EvalResult) -> EvaluationFlight:
