@@ -304,6 +304,16 @@ def test_evaluate_html_writes_the_evaluation_flight(tmp_path, race, capsys):
     assert done.value.code == 2 and ".html" in capsys.readouterr().err
 
 
+def test_evaluate_html_without_viser_names_the_extra(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "viser", None)  # as if the view extra were not installed
+    with pytest.raises(SystemExit) as done:
+        main(["evaluate", POLICY, "--html", str(tmp_path / "eval.html")])
+    assert done.value.code == 2 and "pip install 'hexsitl[view]'" in capsys.readouterr().err
+    assert not (tmp_path / "eval.html").exists()
+
+
 # ---- browser tier -------------------------------------------------------------------------------------
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
