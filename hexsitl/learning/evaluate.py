@@ -129,17 +129,17 @@ def fly(policy, airframe, track, env_config: EnvConfig) -> tuple[StepOut, EvalFl
     airframe, track = resolve_inputs(airframe, track)
     core = make_core(airframe, track, env_config, n_envs=1, seed=0)
     obs = core.reset(0)
-    states, commands, targets = [], [], []
+    states, actions, targets = [], [], []
     for _ in range(env_config.episode_steps):
-        actions = commands_to_actions(policy(obs))
+        a = commands_to_actions(policy(obs))
         states.append(core.states[0].copy())
-        commands.append(np.array(actions_to_commands(actions), dtype=float).reshape(-1))  # as the core applies
+        actions.append(a[0].copy())
         targets.append(int(core.target[0]))
-        out = core.step(actions)
+        out = core.step(a)
         if out.done_idx.size:
+            commands = actions_to_commands(np.array(actions))  # as the core applied them, element by element
             flight = EvalFlight(str(env_config.physics.physics.value), float(env_config.physics.dt),
-                                np.array(states), np.array(commands), np.array(targets, dtype=np.int64),
-                                airframe, track)
+                                np.array(states), commands, np.array(targets, dtype=np.int64), airframe, track)
             return out, flight
         obs = out.obs
     raise AssertionError("episode did not end")  # pragma: no cover - the core truncates
