@@ -31,7 +31,7 @@ from hexsitl.optimal.validate import fitness_commands
 #: Bryson weights relative to the state scale: position, velocity, attitude, rates, rotor speeds
 WEIGHTS = {"position": 30.0, "velocity": 1.0, "attitude": 3.0, "rates": 0.1, "rotors": 0.01}
 #: command weight (per unit of the command variable)
-COMMAND_WEIGHT = 1.0
+COMMAND_WEIGHT = 10.0
 
 
 @cache
