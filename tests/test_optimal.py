@@ -146,18 +146,30 @@ def test_cli_refuses_a_body_that_cannot_hover(tmp_path):
     assert code == 2 and "cannot hover" in stderr and len(stderr.strip().splitlines()) == 1
 
 
-def test_no_policy_above_its_optimum():
-    """The committed test policy, flown by the fitness evaluation, passes at most its body's optimum."""
-    from hexsitl.learning.evaluate import evaluation_config, rollout
+@pytest.fixture(scope="module")
+def policy_and_optimum():
+    """The committed test policy (its body, track and physics from its metadata) and that body's optimum."""
     from hexsitl.policy.onnx import OnnxPolicy
 
     pol = OnnxPolicy("tests/fixtures/sitl_policy.onnx")
-    physics = pol.physics_config
-    out, _, _ = rollout(pol, pol.airframe, pol.track, evaluation_config(physics))
+    return pol, solve_optimal(pol.airframe, pol.track, pol.physics_config)
+
+
+def test_no_policy_above_its_optimum(policy_and_optimum):
+    """The committed test policy, flown by the fitness evaluation, passes at most its body's optimum."""
+    from hexsitl.learning.evaluate import evaluation_config, rollout
+
+    pol, best = policy_and_optimum
+    out, _, _ = rollout(pol, pol.airframe, pol.track, evaluation_config(pol.physics_config))
     policy_gates = int(out.ep_gates[0])
-    best = solve_optimal(pol.airframe, pol.track, physics)
     assert best.converged, best.reason
-    assert policy_gates <= best.fitness
+    assert best.physics == "realistic" and policy_gates <= best.fitness
+
+
+def test_the_tracker_flies_the_realistic_optimum(policy_and_optimum):
+    pol, best = policy_and_optimum
+    gates, end = track_flight(best, pol.airframe, pol.track, pol.physics_config)
+    assert gates >= 0.95 * best.fitness and end == "timeout"
 
 
 def test_the_tracker_flies_the_optimum_in_the_env(paper_circle, hexacopter, circle):
