@@ -1,7 +1,9 @@
 """Benchmark of the MAVLink SITL vehicle: policy inference per step, vehicle step, real-time factor
-in fast mode, telemetry rates achieved and command latency seen by a pymavlink ground station.
+in fast mode (without and with the ULog recorder, and their ratio), telemetry rates achieved and
+command latency seen by a pymavlink ground station.
 
     .venv/bin/python benchmarks/bench_sitl.py [--policy tests/fixtures/sitl_policy.onnx] [--seconds 5] [--json OUT]
+    .venv/bin/python benchmarks/bench_sitl.py --ulog-only   # just the recorder's cost
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import json
 import math
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -39,11 +42,12 @@ def bench_inference(policy, n=3000) -> dict:
     return {"policy_step_us_median": 1e6 * t[n // 2], "policy_step_us_p99": 1e6 * t[int(n * 0.99)]}
 
 
-def bench_fast_mode(policy, seconds: float) -> dict:
-    """In-process server at --speed max (no ground station): vehicle flying the mission."""
+def bench_fast_mode(policy, seconds: float, log_dir=None) -> dict:
+    """In-process server at --speed max (no ground station): vehicle flying the mission; with
+    `log_dir`, the ULog recorder writes the flight there (as `hexsitl sitl` does by default)."""
     from hexsitl.sitl.builder import build_server
 
-    server = build_server(policy, gcs="udpout:127.0.0.1:9", api=None, speed=0.0)
+    server = build_server(policy, gcs="udpout:127.0.0.1:9", api=None, speed=0.0, log_dir=log_dir)
     v = server.vehicle
     assert v.params.set("HX_MIS_LOOP", 1) is None  # laps for the whole measurement (missions fly once by default)
     v.param_changed("HX_MIS_LOOP")
@@ -53,14 +57,31 @@ def bench_fast_mode(policy, seconds: float) -> dict:
         server.run(6.0)
         v.start_mission()
         gates0 = v.tracker.passed
-        t0, s0 = time.perf_counter(), v.time
+        t0, c0, s0 = time.perf_counter(), time.process_time(), v.time
         server.run(seconds)
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         sent = server.links[0].stats.sent
     finally:
         server.close()
-    return {"fast_mode_realtime_factor": (v.time - s0) / wall, "fast_mode_step_us": 1e6 * wall / ((v.time - s0) / v.dt),
+    steps = (v.time - s0) / v.dt
+    return {"fast_mode_realtime_factor": (v.time - s0) / wall, "fast_mode_step_us": 1e6 * wall / steps,
+            "fast_mode_step_cpu_us": 1e6 * cpu / steps,
             "fast_mode_gates_per_sim_s": (v.tracker.passed - gates0) / seconds, "messages_sent": sent}
+
+
+def bench_ulog(policy, seconds: float, rounds: int = 5) -> dict:
+    """The recorder's cost: fast-mode step time (this process's CPU time per step, which other load on
+    a shared machine inflates least) without and with the ULog, alternated `rounds` times, best of
+    each, and their ratio."""
+    plain, logged, size = [], [], 0
+    for _ in range(rounds):
+        plain.append(bench_fast_mode(policy, seconds)["fast_mode_step_cpu_us"])
+        with tempfile.TemporaryDirectory() as d:
+            logged.append(bench_fast_mode(policy, seconds, log_dir=d)["fast_mode_step_cpu_us"])
+            size = sum(p.stat().st_size for p in Path(d).rglob("*.ulg"))
+    return {"step_cpu_us_without_ulog": min(plain), "step_cpu_us_with_ulog": min(logged),
+            "ulog_step_ratio": min(logged) / min(plain), "ulog_bytes_per_sim_s": size / (6.0 + seconds)}
 
 
 def bench_link(policy, speed: str, seconds: float) -> dict:
@@ -101,8 +122,14 @@ def main(argv=None):
     ap.add_argument("--policy", type=Path, default=ROOT / "tests" / "fixtures" / "sitl_policy.onnx")
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--ulog-only", action="store_true", help="measure only the ULog recorder's cost")
     args = ap.parse_args(argv)
+    if args.ulog_only:
+        result = {"ulog": bench_ulog(args.policy, 20.0)}
+        print(json.dumps(result, indent=2))
+        return
     result = {"inference": bench_inference(args.policy), "fast_mode": bench_fast_mode(args.policy, 20.0),
+              "ulog": bench_ulog(args.policy, 20.0),
               "link_realtime": bench_link(args.policy, "1", args.seconds),
               "link_max": bench_link(args.policy, "max", args.seconds)}
     print(json.dumps(result, indent=2))

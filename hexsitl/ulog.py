@@ -103,6 +103,7 @@ class _Format:
     name: str
     fields: tuple[Field, ...]
     packer: struct.Struct
+    plan: tuple[tuple[str, int], ...] = ()  # (name, array length; 0 scalar, -1 char array) for `write`
 
 
 class ULogWriter:
@@ -198,7 +199,8 @@ class ULogWriter:
             raise ConfigError(f"ULog format {name!r} repeats a field name")
         code = "<" + "".join(f"{f.length}{TYPES[f.type]}" if f.length and f.type != "char" else
                              (f"{f.length}s" if f.length else TYPES[f.type]) for f in flds)
-        self._formats[name] = _Format(name, flds, struct.Struct(code))
+        plan = tuple((f.name, -1 if f.type == "char" and f.length else f.length) for f in flds)
+        self._formats[name] = _Format(name, flds, struct.Struct(code), plan)
         text = name + ":" + "".join(f.declaration + ";" for f in flds)
         self._message(b"F", text.encode())
 
@@ -239,6 +241,26 @@ class ULogWriter:
         self._require_data("data")
         msg_id = msg if isinstance(msg, int) else self.msg_id(msg)
         fmt = self._sub_formats[msg_id]
+        try:  # fast path: plain numbers and arrays of them, checked by struct itself (a SITL logs every step)
+            if len(values) != len(fmt.plan):
+                raise ValueError("extra or missing fields")
+            fast: list = []
+            for name, length in fmt.plan:
+                value = values[name]
+                if not length:
+                    fast.append(value)
+                elif length < 0 or len(value) != length:  # type: ignore[arg-type]
+                    raise ValueError("checked below")
+                else:  # numpy arrays as Python numbers: struct packs those fastest
+                    fast.extend(value.tolist() if hasattr(value, "tolist") else value)  # type: ignore[arg-type]
+            payload = fmt.packer.pack(*fast)
+        except (KeyError, TypeError, ValueError, struct.error):
+            payload = self._payload(fmt, values)
+        self._message(b"D", struct.pack("<H", msg_id) + payload)
+        self._tick(int(values["timestamp"]))  # type: ignore[call-overload]
+
+    def _payload(self, fmt: _Format, values: Mapping[str, object]) -> bytes:
+        """A data message's payload, every value checked against its field (the precise errors)."""
         flat: list = []
         for f in fmt.fields:
             try:
@@ -250,11 +272,9 @@ class ULogWriter:
         if extra:
             raise ConfigError(f"ULog {fmt.name}: unknown fields {sorted(extra)}")
         try:
-            payload = fmt.packer.pack(*flat)
+            return fmt.packer.pack(*flat)
         except struct.error as exc:
             raise ConfigError(f"ULog {fmt.name}: {exc}") from None
-        self._message(b"D", struct.pack("<H", msg_id) + payload)
-        self._tick(int(values["timestamp"]))  # type: ignore[call-overload]
 
     def log(self, timestamp: int, text: str, level: int = LogLevel.INFO) -> None:
         """A logged string 'L' (PX4's console messages, MAVLink STATUSTEXT)."""

@@ -14,9 +14,11 @@
   before arming);
 - the mission: mission (mission items <-> gates), geo (NED <-> WGS-84 around home);
 - MAVLink: mavlink (the dialect, loaded lazily; system and component ids), link (UDP links,
-  frame parsing, signing), telemetry (messages and rates), commands (COMMAND_LONG/INT),
-  mission_protocol (upload/download/clear), params (typed parameter store and protocol);
+  frame parsing, signing), telemetry (messages and rates, the PX4 identity), commands
+  (COMMAND_LONG/INT), mission_protocol (upload/download/clear), params (typed parameter store
+  and protocol), log_protocol (log download, as PX4 serves it);
 - the process: server (the loop), builder (assembles a server from the CLI's choices),
+  recorder (the ULog flight recorder: a PX4-style .ulg per armed flight, on the observer hook),
   flightlog (JSON-lines flight log), status (the terminal status line), ground_station (the
   ground-station client the demo, the tests and the examples fly with).
 
@@ -33,6 +35,8 @@ _LAZY = {
     "Commander": "hexsitl.sitl.commander:Commander",
     "Navigator": "hexsitl.sitl.navigator:Navigator",
     "StepRecord": "hexsitl.sitl.observer:StepRecord",
+    "UlogRecorder": "hexsitl.sitl.recorder:UlogRecorder",
+    "LogProtocol": "hexsitl.sitl.log_protocol:LogProtocol",
     "Server": "hexsitl.sitl.server:Server",
     "ServerConfig": "hexsitl.sitl.server:ServerConfig",
     "OnnxPilot": "hexsitl.sitl.policy_pilot:OnnxPilot",

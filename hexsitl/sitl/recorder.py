@@ -95,6 +95,7 @@ class UlogRecorder:
         self._mode: FlightMode | None = None
         self._gates = 0
         self._last: tuple[float, np.ndarray] | None = None  # (t, velocity) of the last sample
+        self._ref_q: dict[float, np.ndarray] = {}
 
     @property
     def path(self) -> Path | None:
@@ -152,6 +153,18 @@ class UlogRecorder:
             self.logger = None
 
     # ---- one sample --------------------------------------------------------------------------------
+    def _reference_attitude(self, yaw_sp: float) -> np.ndarray:
+        """(4,) the attitude of the PositionController's LQR reference: its hover attitude turned to
+        `yaw_sp` (it does not depend on the position setpoint; kept per yaw, which changes seldom)."""
+        q = self._ref_q.get(yaw_sp)
+        if q is None:
+            ref = self.v.ctrl.hover_state((0.0, 0.0, 0.0), yaw_sp)
+            q = ref[6:10] if self.v.physics is Physics.REALISTIC else euler_to_quat(ref[6:9])
+            if len(self._ref_q) > 64:
+                self._ref_q.clear()
+            self._ref_q[yaw_sp] = q
+        return q
+
     def _sample(self, r: StepRecord) -> Sample:
         v, x = self.v, r.state
         if v.physics is Physics.REALISTIC:
@@ -167,10 +180,7 @@ class UlogRecorder:
         controller = flying and r.phase is not Phase.POLICY  # the PositionController commands the motors
         pos_sp = att_sp = rate_sp = None
         if controller:
-            pos_sp = r.setpoint
-            ref = v.ctrl.hover_state(r.setpoint, r.yaw_sp)
-            att_sp = ref[6:10] if v.physics is Physics.REALISTIC else euler_to_quat(ref[6:9])
-            rate_sp = _ZERO3
+            pos_sp, att_sp, rate_sp = r.setpoint, self._reference_attitude(r.yaw_sp), _ZERO3
         elif flying and v.mission is not None and r.target_gate >= 0:
             gates = v.mission.track.gate_positions
             pos_sp = gates[min(r.target_gate, len(gates) - 1)]
