@@ -21,7 +21,7 @@ RESULT_OPTIONS = {"track": "track", "mu": "mu", "lambda_": "lambda_", "generatio
                   "steps": "steps", "physics": "physics", "threads": "threads", "seed": "seed",
                   "fresh_seeds": "fresh_seeds", "evaluator": "evaluator", "hover_test": "hover_test",
                   "inherit": "inherit", "inherit_steps": "inherit_steps", "repeats": "repeats",
-                  "init": "init"}
+                  "init": "init", "fitness": "fitness"}
 
 
 def _parse_set(items) -> dict:
@@ -51,7 +51,11 @@ def _build_config(preset, config_file, options: dict, sets: dict):
             raise ConfigError("give --preset or --config, not both")
         base = EvolutionConfig.load(config_file)
     else:
-        base = EvolutionConfig.preset_config(preset or "quick")
+        # the fitness goes through the preset: fitness optimal brings its verdict defaults (K >= 10)
+        given = {**sets, **{RESULT_OPTIONS[k]: v for k, v in options.items() if v is not None}}
+        base = EvolutionConfig.preset_config(
+            preset or "quick", fitness=given.get("fitness"),
+            **{k: given[k] for k in ("fresh_seeds", "fresh_initial_best") if k in given})
     overrides = {RESULT_OPTIONS[k]: v for k, v in options.items() if v is not None}
     if "train_options" in sets:
         sets["train_options"] = {**base.train_options_dict, **sets["train_options"]}
@@ -71,8 +75,12 @@ class EvolutionDisplay(TrainingsBar):
 
 @click.command()
 @click.option("--task", "--track", "track", metavar="TRACK", help="Race track: a bundled name or a track file.")
-@click.option("--preset", type=click.Choice(["quick", "lab", "paper"]),
-              help="Starting configuration (default quick; lab: one task on one machine in under 2 hours).")
+@click.option("--preset", type=click.Choice(["quick", "lab", "paper", "optimal"]),
+              help="Starting configuration (default quick; lab: one task on one machine in under 2 hours; "
+                   "optimal: fitness optimal, 8 + 8 bodies for 20 generations, 10 PPO verdict seeds).")
+@click.option("--fitness", type=click.Choice(["ppo", "optimal"]),
+              help="A body's fitness in the search: ppo (the paper: one PPO training's gates; default) or "
+                   "optimal (gates of its time-optimal flight, no training).")
 @click.option("--config", "config_file", type=click.Path(dir_okay=False, exists=True, path_type=Path),
               help="An evolution config TOML to start from.")
 @click.option("--mu", type=click.IntRange(1), help="Parents per generation.")
@@ -82,7 +90,9 @@ class EvolutionDisplay(TrainingsBar):
 @click.option("--physics", type=click.Choice(["realistic", "paper"]), help="Training physics.")
 @click.option("--threads", type=click.IntRange(1), help="Threads of every training (fixed per run).")
 @click.option("--seed", type=click.IntRange(0), help="Run seed.")
-@click.option("--fresh-seeds", type=click.IntRange(0), help="Final retrainings of best and baseline.")
+@click.option("--fresh-seeds", "--verdict-repeats", "fresh_seeds", type=click.IntRange(0),
+              help="Final cold PPO retrainings (fresh seeds) of best and baseline: the verdict's K "
+                   "(default 3; 10 with --fitness optimal).")
 @click.option("--inherit/--no-inherit", default=None,
               help="Warm-start inheritance: offspring start PPO from their parent's policy (not in the paper).")
 @click.option("--inherit-steps", type=click.IntRange(1), help="PPO steps of a warm-started offspring.")
@@ -103,10 +113,11 @@ class EvolutionDisplay(TrainingsBar):
 @click.option("--resume", "resume_dir", type=click.Path(file_okay=False, path_type=Path),
               help="Continue the run in this folder.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
-def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics, threads, seed,
+def evolve(track, preset, fitness, config_file, mu, lambda_, generations, steps, physics, threads, seed,
            fresh_seeds, inherit, inherit_steps, repeats, init, evaluator, hover_test, sets, backend,
            workers, address, out, force, resume_dir, quiet):
-    """Evolve bodies for a track: (mu + lambda) ES, each body learning its controller with PPO.
+    """Evolve bodies for a track: (mu + lambda) ES, each body learning its controller with PPO
+    (or, with --fitness optimal, scored by its time-optimal flight and PPO-trained only for the verdict).
 
     Start with --out RUN; continue a stopped run (Ctrl-C, kill, crash) with --resume RUN.
     """
@@ -117,7 +128,7 @@ def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics,
     options = dict(track=track, mu=mu, lambda_=lambda_, generations=generations, steps=steps,
                    physics=physics, threads=threads, seed=seed, fresh_seeds=fresh_seeds,
                    inherit=inherit, inherit_steps=inherit_steps, repeats=repeats, init=init,
-                   evaluator=evaluator, hover_test=hover_test)
+                   evaluator=evaluator, hover_test=hover_test, fitness=fitness)
     if (out is None) == (resume_dir is None):
         raise ConfigError("give exactly one of --out RUN (a new run) or --resume RUN")
     execution = ExecutionConfig(backend=backend, workers=workers, address=address)
@@ -146,7 +157,8 @@ def evolve(track, preset, config_file, mu, lambda_, generations, steps, physics,
     s = summarise(run_dir)
     fresh = s["fresh"]
     click.echo(f"run        {run_dir}")
-    click.echo(f"best       individual {s['best_individual']}: {s['best_fitness']:g} gates "
+    unit = "optimal gates" if s["config"].get("fitness") == "optimal" else "gates"
+    click.echo(f"best       individual {s['best_individual']}: {s['best_fitness']:g} {unit} "
                f"(baseline {_g(s['baseline_fitness'])})")
     if fresh["seeds"]:
         first = fresh["initial_best"]

@@ -35,8 +35,10 @@ def show(run_dir, as_json, timings):
     cfg, p = s["config"], s["progress"]
     console = Console()
     console.print(f"run       {run_dir}  ({s['status']})")
+    optimal = cfg.get("fitness") == "optimal"
     console.print(f"track     {cfg['track']}   mu {cfg['mu']}  lambda {cfg['lambda']}  "
-                  f"steps {cfg['steps']:,}  physics {cfg['physics']}  seed {cfg['seed']}")
+                  f"steps {cfg['steps']:,}  physics {cfg['physics']}  seed {cfg['seed']}"
+                  f"  fitness {cfg.get('fitness', 'ppo')}")
     console.print(f"progress  {p['trainings_done']}/{p['trainings_total']} trainings, "
                   f"{p['generations_done']}/{p['generations_total']} generations")
     table = Table("gen", "best", "mean", "diversity", "novelty", "population (best first)")
@@ -44,13 +46,22 @@ def show(run_dir, as_json, timings):
         table.add_row(str(g["generation"]), f"{g['best_fitness']:g}", f"{g['mean_fitness']:.2f}",
                       f"{g['diversity']:.3f}", _f(g["novelty"]), " ".join(map(str, g["population"])))
     console.print(table)
+    unit = "optimal gates" if optimal else "gates"
     if s["best_individual"] is not None:
-        console.print(f"best      individual {s['best_individual']}: {s['best_fitness']:g} gates")
-    console.print(f"baseline  {s['baseline']['name']}: {_f(s['baseline_fitness'], 'g')} gates")
+        console.print(f"best      individual {s['best_individual']}: {s['best_fitness']:g} {unit}")
+    console.print(f"baseline  {s['baseline']['name']}: {_f(s['baseline_fitness'], 'g')} {unit}")
     fresh = s["fresh"]
     if fresh["best"]["fitness"] or fresh["baseline"]["fitness"]:
+        first = fresh["initial_best"]
+        initial = (f", generation-0 best {first['fitness']} (mean {_f(first['mean'], 'g')})"
+                   if first["fitness"] else "")
         console.print(f"fresh     best {fresh['best']['fitness']} (mean {_f(fresh['best']['mean'], 'g')}), "
-                      f"baseline {fresh['baseline']['fitness']} (mean {_f(fresh['baseline']['mean'], 'g')})")
+                      f"baseline {fresh['baseline']['fitness']} (mean {_f(fresh['baseline']['mean'], 'g')})"
+                      f"{initial} PPO gates")
+    failed = [i for i in s["individuals"] if (i.get("optimal") or {}).get("converged") is False]
+    if failed:
+        console.print(f"unsolved  {len(failed)} bodies (fitness 0): " + "; ".join(
+            f"{i['id']} {i['optimal']['reason']}" for i in failed[:3]) + (" ..." if len(failed) > 3 else ""))
     if timings:
         t = s["timings"]
         console.print(f"timings   {t['training_seconds']:.1f} s of training on {', '.join(t['hosts'])}")

@@ -17,6 +17,7 @@ from enum import Enum
 from typing import Any, ClassVar
 
 from hexsitl.configfile import ConfigFile
+from hexsitl.enums import ParseEnum
 from hexsitl.errors import ConfigError
 from hexsitl.models.dynamics import Physics
 from hexsitl.models.genome import MAX_ARMS, MIN_ARMS
@@ -26,6 +27,10 @@ from hexsitl.models.propellers import PROPELLERS
 DEFAULT_EVALUATOR = "hexsitl.evolution.evaluator:train_and_evaluate"
 #: the production hover-feasibility test
 DEFAULT_HOVER_TEST = "hexsitl.models.hover:hover"
+#: the evaluator of the search with fitness "optimal": the body's time-optimal flight, no training
+OPTIMAL_EVALUATOR = "hexsitl.evolution.optimal_fitness:solve_and_score"
+#: fresh-seed retrainings (the verdict) of an optimal-fitness run unless given: its search is cheap
+OPTIMAL_VERDICT_REPEATS = 10
 HOVER_MODES = ("free", "level", "reference")
 
 
@@ -35,7 +40,20 @@ class Preset(str, Enum):
     QUICK = "quick"
     LAB = "lab"
     PAPER = "paper"
+    OPTIMAL = "optimal"
     default = "quick"
+
+
+class Fitness(ParseEnum, what="fitness"):
+    """What a body's fitness is during the search.
+
+    ppo: the paper's method, gates of one PPO training's 12 s fitness flight. optimal: the body's
+    optimal fitness (gates of its time-optimal flight in 12 s, `hexsitl.optimal`), no training;
+    the verdict at the end retrains by PPO either way.
+    """
+
+    PPO = "ppo"
+    OPTIMAL = "optimal"
 
 
 class Backend(str, Enum):
@@ -148,7 +166,12 @@ class EvolutionConfig(ConfigFile):
     #: at the end also retrain the best body of generation 0 with the fresh seeds (the test
     #: that evolution progressed), when it is not the final best body
     fresh_initial_best: bool = False
-    #: plugin: "module:function" taking an IndividualTask and returning an IndividualOutcome
+    #: a body's fitness during the search: "ppo" (the paper: one PPO training's gates) or "optimal"
+    #: (gates of its time-optimal flight, no training; tie-break: the shorter solved flight). The
+    #: baseline and fresh-seed verdict retrainings train by PPO (`evaluator`) either way
+    fitness: str = "ppo"
+    #: plugin: "module:function" taking an IndividualTask and returning an IndividualOutcome (with
+    #: fitness "optimal" it runs the verdict's retrainings only)
     evaluator: str = DEFAULT_EVALUATOR
     #: plugin: "module:function" with hover(airframe, mode=...) -> result with .feasible
     hover_test: str = DEFAULT_HOVER_TEST
@@ -156,6 +179,7 @@ class EvolutionConfig(ConfigFile):
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
         set_("physics", Physics.parse(self.physics).value)
+        set_("fitness", Fitness.parse(self.fitness).value)
         set_("train_options", _freeze_options(self.train_options))
         ints = dict(mu=1, lambda_=1, generations=0, steps=1, threads=1, tournament_size=1,
                     repair_max_moves=1, max_redraws=1, baseline_replicates=0, fresh_seeds=0,
@@ -182,13 +206,19 @@ class EvolutionConfig(ConfigFile):
         if self.hover_mode not in HOVER_MODES:
             raise ConfigError(f"hover_mode must be one of {HOVER_MODES}, got {self.hover_mode!r}")
         if self.preset not in [p.value for p in Preset if p.name != "default"] + ["custom"]:
-            raise ConfigError(f"unknown preset {self.preset!r}; choose quick, lab or paper")
+            raise ConfigError(f"unknown preset {self.preset!r}; choose quick, lab, paper or optimal")
         for name in ("inherit", "fresh_initial_best", "train_infeasible", "crash_means_zero"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not isinstance(self.init, str) or not (
                 self.init == "random" or (self.init.startswith("around:") and len(self.init) > 7)):
             raise ConfigError(f"init must be 'random' or 'around:AIRFRAME', got {self.init!r}")
+        if self.fitness == Fitness.OPTIMAL.value:
+            if self.inherit:
+                raise ConfigError("inherit warm-starts PPO; with fitness optimal nothing trains during the search "
+                                  "(a child's solve always starts from its parent's flight)")
+            if self.repeats != 1:
+                raise ConfigError("repeats must be 1 with fitness optimal (the solve is deterministic)")
         _check_plugin(self.evaluator, "evaluator")
         _check_plugin(self.hover_test, "hover_test")
         for name in ("track", "baseline"):
@@ -207,8 +237,13 @@ class EvolutionConfig(ConfigFile):
         return self.init.split(":", 1)[1] if self.init.startswith("around:") else None
 
     @property
+    def optimal(self) -> bool:
+        """The search scores bodies by their optimal fitness (no training until the verdict)."""
+        return self.fitness == Fitness.OPTIMAL.value
+
+    @property
     def total_trainings(self) -> int:
-        """Upper bound of trainings in the run (offspring failing the hover test skip theirs)."""
+        """Upper bound of trainings (and solves) in the run (offspring failing the hover test skip theirs)."""
         return (self.mu + self.baseline_replicates + self.generations * self.lambda_
                 + (3 if self.fresh_initial_best else 2) * self.fresh_seeds)
 
@@ -216,6 +251,9 @@ class EvolutionConfig(ConfigFile):
     def total_steps(self) -> int:
         """Upper bound of environment steps the run trains (before rounding to whole rollouts)."""
         offspring = self.inherit_steps if self.inherit else self.steps
+        verdict = (3 if self.fresh_initial_best else 2) * self.fresh_seeds * self.steps
+        if self.optimal:  # the search solves, only the verdict trains
+            return verdict
         return (self.repeats * ((self.mu + self.baseline_replicates) * self.steps
                                 + self.generations * self.lambda_ * offspring)
                 + (3 if self.fresh_initial_best else 2) * self.fresh_seeds * self.steps)
@@ -242,9 +280,14 @@ class EvolutionConfig(ConfigFile):
         try:
             p = Preset(preset.value if isinstance(preset, Preset) else str(preset))
         except ValueError:
-            raise ConfigError(f"unknown preset {preset!r}; choose quick, lab or paper") from None
+            raise ConfigError(f"unknown preset {preset!r}; choose quick, lab, paper or optimal") from None
         base = PRESETS[p.value]
-        return base.replace(**{k: v for k, v in overrides.items() if v is not None})
+        overrides = {k: v for k, v in overrides.items() if v is not None}
+        if Fitness.parse(overrides.get("fitness", base.fitness)) is Fitness.OPTIMAL and not base.optimal:
+            # the search is cheap: the verdict gets K >= 10 fresh seeds and generation 0's best
+            overrides.setdefault("fresh_seeds", max(base.fresh_seeds, OPTIMAL_VERDICT_REPEATS))
+            overrides.setdefault("fresh_initial_best", True)
+        return base.replace(**overrides)
 
 
 def _key(name: str) -> str:
@@ -264,6 +307,13 @@ PRESETS: dict[str, EvolutionConfig] = {
     "lab": EvolutionConfig(preset="lab", mu=4, lambda_=4, generations=4, steps=8_000_000,
                            inherit_steps=2_000_000, fresh_seeds=6, fresh_initial_best=True,
                            train_options=(("keep_best_every", 1_000_000), ("random_gate", 0.75))),
+    # the cheap fitness (docs/evolution.md, "Optimal fitness"): 8 + 8 bodies for 20 generations are
+    # 168 solves of about 1-10 CPU-s each on circle; the verdict is the lab preset's PPO training
+    # (8 M steps, keep-best, a quarter of the starts at the fitness start) with 10 fresh seeds
+    # for the final best, generation 0's best and the hexacopter
+    "optimal": EvolutionConfig(preset="optimal", fitness="optimal", mu=8, lambda_=8, generations=20,
+                               steps=8_000_000, fresh_seeds=OPTIMAL_VERDICT_REPEATS, fresh_initial_best=True,
+                               train_options=(("keep_best_every", 1_000_000), ("random_gate", 0.75))),
 }
 
 
@@ -303,5 +353,5 @@ class ExecutionConfig:
         return {"backend": self.backend.value, "workers": self.workers, "address": self.address}
 
 
-__all__ = ["Backend", "DEFAULT_EVALUATOR", "DEFAULT_HOVER_TEST", "EvolutionConfig",
-           "ExecutionConfig", "PRESETS", "Preset"]
+__all__ = ["Backend", "DEFAULT_EVALUATOR", "DEFAULT_HOVER_TEST", "EvolutionConfig", "ExecutionConfig",
+           "Fitness", "OPTIMAL_EVALUATOR", "OPTIMAL_VERDICT_REPEATS", "PRESETS", "Preset"]

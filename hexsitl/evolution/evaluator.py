@@ -205,7 +205,7 @@ def run_task(evaluator: str, task: IndividualTask, window: int = 1000, ship: boo
     """Worker entry point: run the evaluator on a clean folder and compute the learning metrics.
 
     Args:
-        evaluator: "module:function" of the evaluator.
+        evaluator: "module:function" of the evaluator (`task.evaluator` instead, when it names one).
         task: the training to run.
         window: sliding-median window of the learning-dynamics metrics (episodes).
         ship: train in a temporary folder and return it zipped (workers on other machines).
@@ -226,6 +226,7 @@ def _run_task(evaluator: str, task: IndividualTask, window: int, ship: bool) -> 
     from hexsitl.metrics.learning import learning_dynamics
 
     set_thread_count(task.threads)
+    evaluator = task.evaluator or evaluator
     fn = load_plugin(evaluator, "evaluator")
     t0 = time.perf_counter()
     tmp = tempfile.mkdtemp(prefix="hexsitl-") if ship else None

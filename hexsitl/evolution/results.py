@@ -38,7 +38,19 @@ def _individual(rec, training) -> dict:
         "secondary": None if t is None else (t.extra or {}).get("secondary"),
         "warm_start": None if t is None else bool((t.extra or {}).get("warm_start", False)),
         "warm_from": None if t is None else (t.extra or {}).get("warm_from"),
+        "optimal": None if t is None else _optimal(t.extra),
+        "reason": None if t is None else (t.extra or {}).get("reason"),
     }
+
+
+#: the optimal-fitness solve's numbers a summary shows (reproducible: no timings)
+_OPTIMAL_FIELDS = ("converged", "status", "reason", "fitness", "total_time", "steady_lap_time")
+
+
+def _optimal(extra) -> dict | None:
+    """An optimal-fitness solve's summary from a training's extra, None for a PPO training."""
+    info = (extra or {}).get("optimal")
+    return None if info is None else {k: info.get(k) for k in _OPTIMAL_FIELDS}
 
 
 def _timings(store: RunStore) -> dict:
@@ -130,7 +142,9 @@ def export_best(run_dir, out_dir, *, force: bool = False) -> Path:
     """Write the best body and its policy as a training folder (for evaluate, export and sitl).
 
     DIR receives a copy of the best individual's training folder (model, normalisation,
-    configs, episodes), airframe.toml (the body) and evolution.json (where it came from). It
+    configs, episodes), airframe.toml (the body) and evolution.json (where it came from). In an
+    optimal-fitness run (no training during the search) the policy is that of the best body's
+    fresh-seed PPO retraining with the most gates (the lowest replicate on a tie). It
     is written beside DIR and renamed into place when complete, so a failure leaves nothing.
 
     Raises:
@@ -148,10 +162,19 @@ def export_best(run_dir, out_dir, *, force: bool = False) -> Path:
             raise RunStoreError(f"{run_dir}: no generation finished yet, so no best body")
         best_id = gens[-1].population[0]
         record = next((r for r in store.individuals() if r.id == best_id), None)
-        training = next((t for t in store.trainings(TaskKind.INDIVIDUAL.value) if t.individual == best_id), None)
+        optimal = store.config.optimal
+        if optimal:  # the search solved; the policies are the verdict's cold retrainings
+            verdict = [t for t in store.trainings(TaskKind.FRESH_BEST.value) if t.trained]
+            training = max(verdict, key=lambda t: (t.fitness, -(t.replicate or 0)), default=None)
+        else:
+            training = next((t for t in store.trainings(TaskKind.INDIVIDUAL.value) if t.individual == best_id),
+                            None)
         propeller = store.config.propeller
     if record is None:
         raise RunStoreError(f"{run_dir}: damaged run store, the best body (individual {best_id}) has no record")
+    if optimal and training is None:
+        raise RunStoreError(f"{run_dir}: an optimal-fitness run trains no policy during the search, and the best "
+                            f"body (individual {best_id}) has no fresh-seed PPO retraining yet")
     if training is None or not training.trained or training.out_dir is None:
         raise RunStoreError(f"{run_dir}: the best body (individual {best_id}) was never trained")
     # the kept policy's folder: the training folder, or its best repeat's (ind/NNNNN/repeatK)
@@ -160,7 +183,8 @@ def export_best(run_dir, out_dir, *, force: bool = False) -> Path:
         raise RunStoreError(f"{run_dir}: training folder {source} of individual {best_id} is missing")
     body = Airframe.from_genome(record.genome, propeller, name=f"ind{best_id:05d}")
     info = {"run": str(run_dir.resolve()), "individual": best_id, "generation": record.generation,
-            "fitness": training.fitness, "seed": training.seed, "genome": record.genome.tolist()}
+            "fitness": training.fitness, "seed": training.seed, "genome": record.genome.tolist(),
+            "training": training.key}
     with output_folder(out_dir, force=force, protect=(run_dir,)) as tmp:
         try:
             shutil.copytree(source, tmp, dirs_exist_ok=True)

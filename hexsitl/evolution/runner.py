@@ -31,7 +31,7 @@ import numpy as np
 from hexsitl import layout
 from hexsitl.errors import ConfigError, RunStoreError
 from hexsitl.evolution.backends import TrainingBackend, make_backend
-from hexsitl.evolution.config import DEFAULT_EVALUATOR, EvolutionConfig, ExecutionConfig
+from hexsitl.evolution.config import DEFAULT_EVALUATOR, OPTIMAL_EVALUATOR, EvolutionConfig, ExecutionConfig
 from hexsitl.evolution.evaluator import SECONDARY, check_plugins, load_plugin
 from hexsitl.evolution.lock import hold_lock
 from hexsitl.evolution.operators import truncation
@@ -69,6 +69,8 @@ class Progress:
 def _preflight(config: EvolutionConfig) -> None:
     """Fail early: plugins importable, and the real trainer present with valid options."""
     check_plugins(config.evaluator, config.hover_test)
+    if config.optimal:
+        check_plugins(OPTIMAL_EVALUATOR)
     init_genome(config)  # the airframe of init around:AIRFRAME loads and fits the run
     if config.evaluator == DEFAULT_EVALUATOR:
         from hexsitl.learning import TrainConfig
@@ -156,6 +158,7 @@ class _Loop:
         for inherit_steps."""
         cfg = self.cfg
         fresh = kind in (TaskKind.FRESH_BEST, TaskKind.FRESH_BASELINE, TaskKind.FRESH_FIRST)
+        solve = cfg.optimal and not fresh  # the search's tasks solve; the verdict trains
         return IndividualTask(
             key=key, kind=kind.value, individual=individual,
             genome=tuple(tuple(float(v) for v in arm) for arm in np.asarray(genome)),
@@ -164,18 +167,27 @@ class _Loop:
             threads=cfg.threads, track_toml=self.track_toml, out_dir=str(self.run_dir.resolve() / key),
             train_options=cfg.train_options, crash_means_zero=cfg.crash_means_zero,
             repeats=1 if fresh else cfg.repeats,
-            warm_from=warm[0] if warm else None, warm_start=warm[1] if warm else None)
+            warm_from=warm[0] if warm else None, warm_start=warm[1] if warm else None,
+            evaluator=OPTIMAL_EVALUATOR if solve else None)
 
     def warm_source(self, rec, recorded: dict) -> tuple[str, str] | None:
         """(parent's training key, its kept policy folder) for an inheriting offspring, else None.
 
         `recorded`: {individual id: TrainingRecord} of the bodies trained so far. None also when
         the parent has no policy (it failed the hover test, fitness 0): the child then trains
-        cold at the cold budget.
+        cold at the cold budget. With fitness optimal every child's solve starts from its
+        parent's solve folder (its free-time solution), when the parent's solve converged.
         """
-        if not self.cfg.inherit or rec.parent is None:
+        if rec.parent is None:
             return None
         parent = recorded.get(rec.parent)
+        if self.cfg.optimal:
+            if parent is None or not parent.trained or parent.out_dir is None \
+                    or not ((parent.extra or {}).get("optimal") or {}).get("converged"):
+                return None
+            return parent.key, str(self.run_dir.resolve() / parent.out_dir)
+        if not self.cfg.inherit:
+            return None
         if parent is None or not parent.trained or parent.model_path is None:
             return None
         return parent.key, str(self.run_dir.resolve() / Path(parent.model_path).parent)
@@ -206,7 +218,7 @@ class _Loop:
         known = self.store.training_keys()
         for task in untrained:
             if task.key not in known:
-                self.store.add_training(task, None)
+                self.store.add_training(task, None, reason=f"fails the hover test ({self.cfg.hover_mode})")
                 self.done += 1
                 self.report(task.key)
         todo = [t for t in tasks if t.key not in known]

@@ -317,19 +317,21 @@ class RunStore:
             hover=_load(r["hover"]), novelty=r["novelty"])) for r in self._rows(sql + " ORDER BY id", args)]
 
     # ---- trainings -----------------------------------------------------------------------
-    def add_training(self, task, finished=None, out_dir: str | None = None) -> None:
+    def add_training(self, task, finished=None, out_dir: str | None = None, reason: str | None = None) -> None:
         """Record one training in one transaction (finished=None: fitness 0 without training).
 
         Args:
             task: the IndividualTask.
             finished: the worker's Finished (paths relative to the out_dir), or None.
             out_dir: the artefact folder relative to the run folder.
+            reason: why a body is not trained (finished=None), kept as extra.reason.
         """
         replicate = None if task.kind == "individual" else int(task.key.rsplit("/", 1)[1])
         common = (task.key, task.kind, task.individual, replicate, _json([list(a) for a in task.genome]),
                   task.seed)
         if finished is None:
-            row: tuple = common + (0, 0.0) + (None,) * 9 + ("{}",) + (None,) * 5 + (now(),)
+            untrained = _json({"reason": reason} if reason else {})
+            row: tuple = common + (0, 0.0) + (None,) * 9 + (untrained,) + (None,) * 5 + (now(),)
             with self._transaction() as c:
                 c.execute(_insert("trainings"), row)
             return

@@ -47,8 +47,11 @@ class IndividualTask:
         crash_means_zero: a crash scores 0 gates (the public code's rule).
         repeats: independent trainings of the body (seeds: `repeat_seed`); the fitness is
             the mean of their gates, the kept policy the best of them.
-        warm_start: a trained policy folder to start PPO from (inheritance), or None (cold).
+        warm_start: a trained policy folder to start PPO from (inheritance), or None (cold); for
+            an optimal-fitness solve, the parent's solve folder its solve starts from.
         warm_from: the run key of the training that folder belongs to (e.g. "ind/00003").
+        evaluator: "module:function" that runs this task instead of the run's evaluator (the
+            optimal-fitness solve of a search task), or None.
     """
 
     key: str
@@ -68,6 +71,7 @@ class IndividualTask:
     repeats: int = 1
     warm_start: str | None = None
     warm_from: str | None = None
+    evaluator: str | None = None
 
     def repeat_seed(self, repeat: int) -> int:
         """Training seed of repeat `repeat` (repeat 0 uses the task's own seed)."""
