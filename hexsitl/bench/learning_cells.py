@@ -22,6 +22,7 @@ from pathlib import Path
 
 from hexsitl.learning import TrainConfig, train
 from hexsitl.learning import artifacts as art
+from hexsitl.models.dynamics import PhysicsConfig
 
 #: the gates in the 12 s fitness flight each track's target asks of every seed at 16 M steps
 TARGETS = {"circle": 54, "figure8": 45, "slalom": 40, "shuttlerun": 10}
@@ -64,14 +65,16 @@ def freeze(overrides: dict) -> tuple:
     return tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides.items()))
 
 
-def training_rate(out_dir, last_fraction: float = 0.1) -> float:
-    """Gates per 12 s of the training episodes in the last `last_fraction` of a training's steps."""
+def training_rate(out_dir, last_fraction: float = 0.1, dt: float = 0.01) -> tuple[float, float]:
+    """(gates per 12 s, mean episode length in s) of the training episodes in the last
+    `last_fraction` of a training's steps. Short crashing episodes extrapolate to many gates per
+    12 s: read the rate with the length."""
     ep = art.read_episodes(Path(out_dir) / art.EPISODES)
     if ep["step"].size == 0:
-        return 0.0
+        return 0.0, 0.0
     late = ep["step"] >= (1.0 - last_fraction) * ep["step"].max()
-    seconds = ep["length"][late].sum() * 0.01
-    return float(ep["gates"][late].sum() / max(seconds, 1e-9) * 12.0)
+    seconds = ep["length"][late].sum() * dt
+    return float(ep["gates"][late].sum() / max(seconds, 1e-9) * 12.0), float(ep["length"][late].mean() * dt)
 
 
 def run_cell(cell: Cell, out_dir, threads: int | str = 1, progress=None) -> dict:
@@ -80,12 +83,13 @@ def run_cell(cell: Cell, out_dir, threads: int | str = 1, progress=None) -> dict
     t0 = time.time()
     res = train(cell.body, cell.track, config, out_dir, force=True, progress=progress)
     summary = json.loads((Path(out_dir) / art.SUMMARY).read_text())
+    rate, length = training_rate(out_dir, dt=PhysicsConfig(config.physics).dt)
     return {"key": cell.key, "label": cell.label, "recipe": cell.recipe, "overrides": dict(cell.overrides),
             "track": cell.track, "body": cell.body, "seed": cell.seed, "physics": cell.physics,
             "steps": res.steps, "eval_every": cell.eval_every, "rollout": config.n_envs * config.n_steps,
             "seconds": round(res.seconds, 1), "wall_seconds": round(time.time() - t0, 1),
             "threads": res.threads, "checkpoints": summary["checkpoints"], "kept": res.kept,
-            "train_gates_per_12s": round(training_rate(out_dir), 2),
+            "train_gates_per_12s": round(rate, 2), "train_episode_s": round(length, 2),
             "date": time.strftime("%Y-%m-%d", time.gmtime())}
 
 
@@ -130,7 +134,7 @@ def table(records, budgets=BUDGETS) -> str:
     """Markdown table: a row per (label, physics, track, body, seed), gates at each budget, then a
     worst/median row per (label, physics, track, body)."""
     head = "| recipe | track | body | seed | " + " | ".join(f"{b / 1e6:g} M" for b in budgets) \
-           + " | train gates/12 s |\n|" + "---|" * (5 + len(budgets)) + "\n"
+           + " | training: gates per 12 s, episode s |\n|" + "---|" * (5 + len(budgets)) + "\n"
     rows = []
     groups: dict[tuple, list[dict]] = {}
     for r in sorted(records, key=lambda r: (r["label"], r["physics"], r["track"], r["body"], r["seed"])):
@@ -141,7 +145,7 @@ def table(records, budgets=BUDGETS) -> str:
             cells = [gates_at(r, b) for b in budgets]
             rows.append(f"| {name} | {track} | {body} | {r['seed']} | "
                         + " | ".join("" if g is None else str(g) for g in cells)
-                        + f" | {r['train_gates_per_12s']:g} |")
+                        + f" | {r['train_gates_per_12s']:.1f}, {r.get('train_episode_s', float('nan')):.2f} |")
         ratios = [worst_over_median([gates_at(r, b) for r in rs]) for b in budgets]
         worst = [min((g for g in (gates_at(r, b) for r in rs) if g is not None), default=None) for b in budgets]
         rows.append(f"| {name} | {track} | {body} | worst (worst/median) | "
