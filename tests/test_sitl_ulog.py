@@ -31,7 +31,7 @@ pyulog = pytest.importorskip("pyulog")
 sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
 
 from pyulog.px4 import PX4ULog  # noqa: E402
-from sitl_gcs import HOLD, MISSION, RTL, Gcs, run_sitl, stop, track_items  # noqa: E402
+from sitl_gcs import HOLD, MISSION, POLICY, RTL, Gcs, run_sitl, stop, track_items  # noqa: E402
 
 from hexsitl.sitl.geo import Home  # noqa: E402
 from hexsitl.sitl.log_protocol import CHUNK, LogProtocol, list_logs  # noqa: E402
@@ -82,6 +82,7 @@ def _fly(gcs, stamps):
     assert gcs.wait_disarmed(timeout=60) is not None
 
 
+@pytest.mark.integration
 def test_mission_flight_ulog_and_download(tmp_path):
     logs, jsonl = tmp_path / "log", tmp_path / "flight.jsonl"
     stamps: dict = {}
@@ -102,10 +103,12 @@ def test_mission_flight_ulog_and_download(tmp_path):
         assert raw == files[0].read_bytes()  # byte for byte
         gcs.mav.log_request_data_send(1, 1, 7, 0, 900)  # an id that is not listed: PX4 ignores it
         assert gcs.recv("LOG_DATA", 1.5) is None
-        gcs.mav.log_request_list_send(1, 1, 0, 0xFFFF)
-        assert gcs.recv("LOG_ENTRY", 3.0) is not None
-        gcs.mav.log_request_data_send(1, 1, 0, entries[0].size + 10, 900)  # past the end: one empty LOG_DATA
-        past = gcs.recv("LOG_DATA", 3.0)
+        assert len(gcs.log_entries()) == 1
+        for _ in range(5):  # UDP: asked again if the answer was lost
+            gcs.mav.log_request_data_send(1, 1, 0, entries[0].size + 10, 900)  # past the end: one empty LOG_DATA
+            past = gcs.recv("LOG_DATA", 2.0)
+            if past is not None:
+                break
         assert past is not None and (past.id, past.ofs, past.count) == (0, entries[0].size + 10, 0)
         gcs.close()
         err = stop(proc)
@@ -189,6 +192,7 @@ def test_mission_flight_ulog_and_download(tmp_path):
     assert (out / f"{path.stem}_vehicle_local_position_0.csv").read_text().count("\n") == len(ts) + 1
 
 
+@pytest.mark.integration
 def test_kill_9_mid_flight_leaves_a_readable_log(tmp_path):
     logs = tmp_path / "log"
     with run_sitl("--log-dir", str(logs)) as (proc, port, _):
@@ -252,3 +256,30 @@ def test_log_protocol_in_process(tmp_path):
     assert lp.transfer is None  # the list is forgotten after LOG_REQUEST_END
     lp.on_erase(_msg("log_erase", 1, 1))
     assert not a.exists() and b.exists()  # the log being written stays
+
+
+def test_log_folder_problems(tmp_path):
+    """A --log-dir that is a file is refused before the vehicle starts (one line, exit 2); a log that cannot
+    be opened at arming (its day folder's name taken by a file) leaves the vehicle flying, unlogged, saying so."""
+    from hexsitl.sitl.builder import build_server
+
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    r = subprocess.run([sys.executable, "-m", "hexsitl", "sitl", "--policy", str(POLICY), "--gcs", "none",
+                        "--api", "udpout:127.0.0.1:9", "--log-dir", str(afile / "log"), "--duration", "0.1"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "is not a folder" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+    logs = tmp_path / "log"
+    server = build_server(POLICY, gcs="udpout:127.0.0.1:9", api=None, speed=0.0, log_dir=logs)
+    try:
+        v, rec = server.vehicle, server.recorder
+        logs.mkdir()
+        (logs / log_name(rec.utc_boot + v.time + v.dt).parent).write_text("a file where the day folder goes")
+        assert v.arm() == 0 and v.takeoff(2.0) == 0
+        server.run(4.0)
+        assert v.armed and v.kin[0][2] < -1.5  # it flies
+        assert rec.path is None and rec.failed is not None and "File exists" in rec.failed
+        assert list(logs.rglob("*.ulg")) == []
+    finally:
+        server.close()

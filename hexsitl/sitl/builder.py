@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 from hexsitl import __version__
@@ -35,6 +36,19 @@ DEFAULT_LOG_DIR = "log"
 def params_path_for(log) -> Path | None:
     """The persisted parameter file next to a flight log: FLIGHT.params.toml for FLIGHT.jsonl."""
     return None if log is None else Path(log).with_suffix(".params.toml")
+
+
+def check_log_dir(log_dir) -> Path:
+    """The ULog folder, refused early (SitlError) when it is a file or cannot be created/written."""
+    path = Path(log_dir)
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise SitlError(f"--log-dir {log_dir}: {probe} is not a folder")
+    if not os.access(probe if probe.exists() else Path.cwd(), os.W_OK):
+        raise SitlError(f"--log-dir {log_dir}: {probe} is not writable")
+    return path
 
 
 def resolve_airframe(model, info: PolicyMetadata, path) -> Airframe:
@@ -84,6 +98,7 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
             served by the log protocol); None: no ULog. ulog_rate: ULog samples per simulated second.
     """
     home = home if home is not None else Home()
+    log_dir = None if log_dir is None else check_log_dir(log_dir)
     pilot = OnnxPilot(policy)
     airframe = resolve_airframe(model, pilot.contract, pilot.path)
     mission = resolve_mission(track, pilot.contract, home)

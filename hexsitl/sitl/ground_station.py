@@ -101,6 +101,8 @@ class GroundStation:
             self.mav.signing.timestamp = int((time.time() - SIGNING_EPOCH) * 100_000)  # units of 10 us
         self.events: list[str] = []
         self.reached: list[int] = []
+        self.reached_ms: list[int] = []  # the vehicle's time_boot_ms when each of `reached` was heard
+        self.texts: list[tuple[int, str]] = []  # (time_boot_ms heard at, text) of every STATUSTEXT
         self.on_event = on_event
         self.vehicle: tuple[str, int] | None = None  # (host, port) the vehicle sends from
         self.sim_ms = 0
@@ -155,9 +157,11 @@ class GroundStation:
         if hasattr(msg, "time_boot_ms"):
             self.sim_ms = max(self.sim_ms, int(msg.time_boot_ms))
         if kind == "STATUSTEXT":
+            self.texts.append((self.sim_ms, str(msg.text)))
             self.note(f"vehicle: {msg.text}")
         elif kind == "MISSION_ITEM_REACHED":
             self.reached.append(int(msg.seq))
+            self.reached_ms.append(self.sim_ms)
 
     def _check_alive(self, what: str) -> None:
         rc = self.proc.poll() if self.proc is not None else None
@@ -271,17 +275,19 @@ class GroundStation:
         self.mav.mission_ack_send(SYSTEM_ID, COMPONENT_ID, MISSION_ACCEPTED, 0)
         return items
 
-    def log_entries(self, timeout: float = 5.0) -> list:
-        """LOG_REQUEST_LIST: the LOG_ENTRY messages, in id order ([] without an answer; one entry
-        with num_logs 0 when the vehicle has no logs)."""
-        self.mav.log_request_list_send(SYSTEM_ID, COMPONENT_ID, 0, 0xFFFF)
+    def log_entries(self, tries: int = ACK_TRIES, wait: float = 2.0) -> list:
+        """LOG_REQUEST_LIST (asked again, up to `tries` times, until every entry came): the
+        LOG_ENTRY messages in id order ([] without an answer; one entry with num_logs 0 when the
+        vehicle has no logs)."""
         entries: dict = {}
-        first = self.recv("LOG_ENTRY", timeout)
-        while first is not None:
-            entries[first.id] = first
-            if first.num_logs == 0 or len(entries) >= first.num_logs:
-                break
-            first = self.recv("LOG_ENTRY", 1.0)
+        for _ in range(tries):
+            self.mav.log_request_list_send(SYSTEM_ID, COMPONENT_ID, 0, 0xFFFF)
+            entry = self.recv("LOG_ENTRY", wait)
+            while entry is not None:
+                entries[entry.id] = entry
+                if entry.num_logs == 0 or len(entries) >= entry.num_logs:
+                    return [entries[k] for k in sorted(entries)]
+                entry = self.recv("LOG_ENTRY", 1.0)
         return [entries[k] for k in sorted(entries)]
 
     def download_log(self, log_id: int, size: int, timeout: float = 60.0, chunk: int = 90 * 512) -> bytes | None:
@@ -396,7 +402,10 @@ class MissionFlight:
     EXTENDED_SYS_STATE ON_GROUND and below 0.1 m after disarming; final_altitude (m); disarmed.
     sim_seconds: the vehicle's time at the end; wall_seconds: the flight's wall time. pid,
     exit_code and sitl_summary (its last stderr line): the vehicle process when the flight
-    started it (fly_mission), else None. events: short strings in order.
+    started it (fly_mission), else None. events: short strings in order. gate_times: the
+    vehicle's time (s since boot) when each of gate_seqs was heard; texts: (time, text) of
+    every STATUSTEXT heard from the mission's start (times as heard: within one telemetry
+    period, 20 ms, after the vehicle's step).
     """
 
     track: str
@@ -413,12 +422,23 @@ class MissionFlight:
     pid: int | None = None
     exit_code: int | None = None
     sitl_summary: str | None = None
+    gate_times: tuple[float, ...] = ()
+    texts: tuple[tuple[float, str], ...] = ()
 
     def to_dict(self) -> dict:
         """A JSON-friendly dict of every field (tuples as lists)."""
         d = dataclasses.asdict(self)
-        d.update(gate_seqs=list(self.gate_seqs), events=list(self.events))
+        d.update(gate_seqs=list(self.gate_seqs), events=list(self.events), gate_times=list(self.gate_times),
+                 texts=[list(t) for t in self.texts])
         return d
+
+    def gates_within(self, start: float, seconds: float) -> int:
+        """Gates heard in (start, start + seconds] of the vehicle's time (s)."""
+        return sum(start < t <= start + seconds for t in self.gate_times)
+
+    def text_time(self, prefix: str) -> float | None:
+        """The vehicle's time (s) of the first STATUSTEXT starting with `prefix`, or None."""
+        return next((t for t, text in self.texts if text.startswith(prefix)), None)
 
 
 def _resolve_track(policy: Path, track) -> Track:
@@ -454,7 +474,7 @@ def _check_flight(gates: int, takeoff_alt: float) -> None:
 
 def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float = 2.0, timeout_s: float = 90.0,
                 speed="max", home: Home | None = None, mission_s: float | None = None,
-                log=None, ulog_dir=None) -> MissionFlight:
+                log=None, ulog_dir=None, pilot: str | None = None) -> MissionFlight:
     """Fly `gates` gates of `track` with the ONNX policy on a `hexsitl sitl` subprocess, then land.
 
     Args:
@@ -470,6 +490,7 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
         log: a new file for the vehicle's JSON-lines flight log (`hexsitl sitl --log`; its
             parameters persist beside it as LOG.params.toml); None writes none.
         ulog_dir: the vehicle's ULog folder (`hexsitl sitl --log-dir`); None: no ULog.
+        pilot: `hexsitl sitl --pilot` (auto, policy, model, optimal); None: the vehicle's default.
 
     Returns the MissionFlight, its process fields filled (the subprocess is already stopped).
     Raises SitlError when a step times out, is refused, or the vehicle process exits early.
@@ -493,6 +514,8 @@ def fly_mission(policy_path, track=None, *, gates: int = 4, takeoff_alt: float =
             if log is not None:
                 extra += ["--log", str(log)]
             extra += ["--no-ulog"] if ulog_dir is None else ["--log-dir", str(ulog_dir)]
+            if pilot is not None:
+                extra += ["--pilot", str(pilot)]
             proc = launch_vehicle(policy, gs.port, *extra, speed=speed_arg, stderr=stderr)
             gs.proc, gs.log, gs.deadline = proc, stderr, t0 + timeout_s
             gs.note(f"started hexsitl sitl (pid {proc.pid}, speed {speed_arg})")
@@ -537,6 +560,8 @@ def fly(gs: GroundStation, route: Track, home: Home, *, gates: int, takeoff_alt:
     gs.note(f"took off: {takeoff_altitude:.2f} m above home")
 
     gs.reached.clear()
+    gs.reached_ms.clear()
+    gs.texts.clear()
     gs.set_mode(FlightMode.MISSION)
     gs.note("mission started")
     mission_end = None if mission_s is None else gs.sim_ms + 1000.0 * mission_s
@@ -582,4 +607,6 @@ def fly(gs: GroundStation, route: Track, home: Home, *, gates: int, takeoff_alt:
     return MissionFlight(track=route.name, heartbeat=identity, takeoff_altitude=takeoff_altitude,
                          gates_reached=len(gate_seqs), gate_seqs=gate_seqs, landed=landed,
                          final_altitude=final_altitude, disarmed=True, sim_seconds=gs.sim_ms / 1000.0,
-                         wall_seconds=round(time.monotonic() - t0, 3), events=tuple(gs.events))
+                         wall_seconds=round(time.monotonic() - t0, 3), events=tuple(gs.events),
+                         gate_times=tuple(ms / 1000.0 for ms in gs.reached_ms),
+                         texts=tuple((ms / 1000.0, text) for ms, text in gs.texts))

@@ -47,7 +47,7 @@ from hexsitl.errors import SitlError
 from hexsitl.models.dynamics import Physics
 from hexsitl.sitl.events import GateReached, StatusText
 from hexsitl.sitl.ground import euler_to_quat
-from hexsitl.sitl.modes import FlightMode, Phase
+from hexsitl.sitl.modes import FlightMode, Phase, Severity
 from hexsitl.sitl.observer import StepRecord
 from hexsitl.ulog import LogLevel
 from hexsitl.ulog_flight import FlightLogger, Sample
@@ -104,6 +104,8 @@ class UlogRecorder:
         self._pending: list = []  # (StepRecord, BatteryState or None (no sample), Mission or None)
         self._due = 0  # samples among them
         self._seen_mode: FlightMode | None = None
+        self._unlogged = False
+        self.failed: str | None = None  # why the last log could not be opened
 
     @property
     def path(self) -> Path | None:
@@ -113,8 +115,11 @@ class UlogRecorder:
     def __call__(self, record: StepRecord) -> None:
         if self.logger is None:
             if not record.armed:
+                self._unlogged = False
                 return
-            self._open(record)
+            if self._unlogged or not self._open(record):
+                self._unlogged = True  # this flight is not logged (the log could not be opened)
+                return
         due = record.time + 1e-9 >= self._next or not record.armed
         if due:
             self._next = record.time + self._period
@@ -151,7 +156,7 @@ class UlogRecorder:
         self._pending, self._due = [], 0
 
     # ---- files -------------------------------------------------------------------------------------
-    def _open(self, record: StepRecord) -> None:
+    def _open(self, record: StepRecord) -> bool:
         utc = self.utc_boot + record.time
         path = self.log_dir / log_name(utc)
         k = 1
@@ -165,11 +170,14 @@ class UlogRecorder:
                                        ver_sw=self.ver_sw, utc_start=int(self.utc_boot),
                                        start_us=int(round(record.time * 1e6)), airframe=self.airframe,
                                        track=self.v.mission.track if self.v.mission is not None else self.track)
-        except OSError as exc:
-            raise SitlError(f"cannot write the flight log {path}: {exc}") from None
+        except OSError as exc:  # a full disk must not stop the vehicle: it flies, unlogged, and says so
+            self.failed = f"{path}: {exc.strerror or exc}"
+            self.v.say(Severity.ERROR, f"no flight log: {exc.strerror or exc}"[:50])
+            return False
         self.paths.append(path)
         self._next, self._mode, self._seen_mode, self._gates, self._last = record.time, None, None, 0, None
         self._pending, self._due = [], 0
+        return True
 
     def close(self) -> None:
         """Write what is kept and close the flight's file (idempotent; the server calls it at exit,
