@@ -52,9 +52,10 @@ def _speed(value: str | None) -> float | None:
 @click.option("--ulog-rate", type=Finite(min=1, max=1000), default=50.0, show_default=True,
               help="ULog samples per second of simulated time (the control rate caps it).")
 @click.option("--duration", type=Finite(min=0), default=None, help="Stop after this many simulated seconds.")
-@click.option("--pilot", type=click.Choice(["auto", "policy", "model"]), default=None,
+@click.option("--pilot", type=click.Choice(["auto", "policy", "model", "optimal"]), default=None,
               help="Who flies missions (sets HX_PILOT): auto = the policy where it was trained, the model-based "
-                   "controller elsewhere. Default: auto (or the persisted HX_PILOT).")
+                   "controller elsewhere; optimal = track the body's time-optimal flight through its own track "
+                   "(solved at start). Default: auto (or the persisted HX_PILOT).")
 def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, force, log_dir, no_ulog, ulog_rate,
          duration, pilot):
     """Run the SITL vehicle until interrupted (Ctrl-C)."""
@@ -79,6 +80,11 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
         verdict = (f"passed ({gates} in {check.flown:g} s)" if check.ok else
                    f"FAILED, {check.reason} (auto: the model-based controller flies; policy: arming refused)")
         click.echo(f"policy preflight check: {verdict}", err=True)
+    optimal = v.navigator.optimal_check
+    if optimal is not None:
+        click.echo("optimal pilot preflight check: " + (f"passed ({optimal.gates} of the optimum's {optimal.optimum} "
+                   f"gates in {optimal.flown:g} s)" if optimal.ok else f"FAILED, {optimal.reason} (arming refused)"),
+                   err=True)
     if server.recorder is not None:
         click.echo(f"flight logs (ULog, one per arming): {server.recorder.log_dir}/", err=True)
     try:

@@ -70,6 +70,8 @@ class Commander:
         v = self.v
         if v.pilot is None:
             return None
+        if self.pilot_mode is PilotMode.OPTIMAL:  # the optimal pilot's own check (navigator.py)
+            return v.navigator.optimal_preflight()
         seconds = float(v.params["HX_PF_TIME"])
         if self.preflight is None or self._preflight_time != seconds:
             self.preflight = check_policy(v.pilot, v.sim.airframes[0], v.config, v.ctrl,
@@ -95,8 +97,9 @@ class Commander:
         if v.pilot is not None and self.pilot_mode is not PilotMode.MODEL:
             check = self.preflight_check()
             assert check is not None  # there is a policy
-            if not check.ok and self.pilot_mode is PilotMode.POLICY:
-                v.say(Severity.CRITICAL, f"arm refused, preflight: {check.reason}")
+            if not check.ok and self.pilot_mode in (PilotMode.POLICY, PilotMode.OPTIMAL):
+                which = "optimal preflight" if self.pilot_mode is PilotMode.OPTIMAL else "preflight"
+                v.say(Severity.CRITICAL, f"arm refused, {which}: {check.reason}")
                 return CommandResult.DENIED
             if not check.ok:
                 v.say(Severity.WARNING, f"preflight: {check.reason}; model flies")
@@ -177,10 +180,11 @@ class Commander:
             return CommandResult.DENIED
         if self.terminated:
             return CommandResult.DENIED
-        if self.pilot_mode is PilotMode.POLICY:
+        if self.pilot_mode in (PilotMode.POLICY, PilotMode.OPTIMAL):
             check = self.preflight_check()
             if check is None or not check.ok:
-                v.say(Severity.CRITICAL, "mission refused: policy failed preflight")
+                who = "optimal pilot" if self.pilot_mode is PilotMode.OPTIMAL else "policy"
+                v.say(Severity.CRITICAL, f"mission refused: {who} failed preflight")
                 return CommandResult.DENIED
         if first_seq is not None and not nav.set_current(first_seq):
             return CommandResult.DENIED

@@ -1,9 +1,13 @@
-"""The leg plan: who flies each leg of a mission, the learned ONNX policy or the model-based PositionController.
+"""The leg plan: who flies each leg of a mission: the ONNX policy, the PositionController or the optimal pilot.
 
 The `HX_PILOT` parameter picks the rule (`PilotMode`):
 
 - POLICY: the policy flies every leg (arming first runs its preflight check, `preflight.py`).
 - MODEL: the model-based controller flies every leg (any hover-feasible body).
+- OPTIMAL: the optimal pilot (`optimal_pilot.py`: the body's time-optimal flight through its own
+  track, tracked by a time-varying LQR) flies a mission that is its own track, from the
+  trajectory's start (arming first runs its preflight check); any other mission is model-based
+  (the optimum exists for the own track only).
 - AUTO (default): the policy flies the legs it was trained for, the model-based controller the
   rest. A mission that is the policy's own track (its gates, to 5 cm) is all policy. On any
   other mission, the leg towards gate k is the policy's when everything its observation holds
@@ -14,7 +18,8 @@ The `HX_PILOT` parameter picks the rule (`PilotMode`):
   track's smallest, and, for a policy trained on a looping track, there is a gate after it (the
   last gate of a mission flown once is model-based: its observation has no next gate). A
   policy without a track in its metadata, or one that failed its preflight check, flies
-  nothing in AUTO.
+  nothing in AUTO. AUTO never picks the optimal pilot (it is not solved unless asked for: a
+  solve costs seconds, and on its own track a fit policy is what AUTO is for).
 
 A leg plan is a tuple of `Pilot`, one per gate, made once per mission (and when the
 parameter or the preflight verdict changes), so the control loop only indexes it.
@@ -39,6 +44,7 @@ class PilotMode(IntEnum):
     AUTO = 0
     POLICY = 1
     MODEL = 2
+    OPTIMAL = 3
 
 
 class Pilot(Enum):
@@ -46,6 +52,7 @@ class Pilot(Enum):
 
     POLICY = "policy"
     MODEL = "model-based"
+    OPTIMAL = "optimal"
 
 
 def _spacings(track) -> np.ndarray:
@@ -116,6 +123,8 @@ class LegPlan:
     reasons: tuple
 
     def summary(self) -> str:
+        if all(p is Pilot.OPTIMAL for p in self.pilots):
+            return "all legs optimal"
         n_policy = sum(p is Pilot.POLICY for p in self.pilots)
         if n_policy == len(self.pilots):
             return "all legs policy"
@@ -124,15 +133,22 @@ class LegPlan:
         return f"{n_policy} of {len(self.pilots)} legs policy"
 
 
-def plan_legs(mode: PilotMode, track, own_track, is_own: bool, policy_fit: bool) -> LegPlan:
+def plan_legs(mode: PilotMode, track, own_track, is_own: bool, policy_fit: bool,
+              optimal_unfit: str | None = None) -> LegPlan:
     """The pilot of each leg of a mission over `track`.
 
     Args:
         mode: the HX_PILOT rule. track: the mission's gates. own_track: the policy's training
             track (None: unknown). is_own: the mission is the policy's own track.
         policy_fit: there is a policy and it has not failed its preflight check.
+        optimal_unfit: in OPTIMAL, why the optimal pilot cannot fly (None: it passed its check).
     """
     n = track.n_gates
+    if mode is PilotMode.OPTIMAL:
+        why = optimal_unfit or ("" if is_own else "not the optimal trajectory's track")
+        if why:
+            return LegPlan((Pilot.MODEL,) * n, (f"optimal: {why}",) * n)
+        return LegPlan((Pilot.OPTIMAL,) * n, ("",) * n)
     if mode is PilotMode.POLICY:
         return LegPlan((Pilot.POLICY,) * n, ("",) * n)
     if mode is PilotMode.MODEL:

@@ -58,6 +58,7 @@ class Phase(Enum):
     APPROACH = "approach"  # Mission: the PositionController brings the body to a policy leg's entry
     POLICY = "policy"  # Mission: the ONNX policy flies
     MODEL_LEG = "model leg"  # Mission: the PositionController flies a leg
+    OPTIMAL = "optimal"  # Mission: the optimal pilot tracks the body's time-optimal flight
 
 
 class LandedState(IntEnum):

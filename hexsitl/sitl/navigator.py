@@ -3,14 +3,21 @@
 It owns the mission (snapped to the policy's own track when those are its gates), the gate
 tracker, the leg plan (`leg_plan.plan_legs`: who flies each leg) and the leg in flight. Each leg
 is flown by the pilot the plan gives it: the ONNX policy (handed over at a settled hover at its
-entry point, ENTRY_OFFSET before the gate, after the PositionController's approach) or the
-PositionController (`model_leg.ModelLeg`). Its phases are APPROACH, POLICY and MODEL_LEG
-(`PHASES`); at the mission's end, or when the body leaves the mission area, it hands back to
-the commander (end action, or hold).
+entry point, ENTRY_OFFSET before the gate, after the PositionController's approach), the
+PositionController (`model_leg.ModelLeg`), or the optimal pilot (`optimal_pilot.OptimalPilot`,
+HX_PILOT = 3, its own track only): the PositionController brings the body to the optimal
+trajectory's start state (its position and yaw, at rest: the same settled hand-over as a
+policy's), then the tracker flies the trajectory with its clock at 0 from that step ("optimal:
+race start" STATUSTEXT), through every gate of the mission as it loops; a body more than
+TRACK_LOST m off the reference is handed back to the commander (hold). The optimal pilot is made,
+solved and checked (`preflight.check_optimal`) on first need (`optimal_preflight`: when the
+vehicle starts in optimal mode or HX_PILOT becomes 3) and kept for the vehicle's life.
+Its phases are APPROACH, POLICY, MODEL_LEG and OPTIMAL (`PHASES`); at the mission's end, or when
+the body leaves the mission area, it hands back to the commander (end action, or hold).
 
 A new pilot kind plugs in here: a `Pilot` value in leg_plan, a branch in `start_leg` that sets
 up its leg and phase, and one in `command` that returns its motor commands (or the setpoint
-the PositionController follows).
+the PositionController follows); the optimal pilot is the worked example.
 """
 
 from __future__ import annotations
@@ -24,9 +31,11 @@ from hexsitl.env.config import StartConfig
 from hexsitl.sitl.events import GateReached
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground import inside
-from hexsitl.sitl.leg_plan import LegPlan, Pilot, plan_legs
+from hexsitl.sitl.leg_plan import LegPlan, Pilot, PilotMode, plan_legs
 from hexsitl.sitl.model_leg import ModelLeg
 from hexsitl.sitl.modes import FlightMode, Phase, Severity
+from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot
+from hexsitl.sitl.preflight import PreflightResult, check_optimal
 
 if TYPE_CHECKING:
     from hexsitl.sitl.vehicle import Vehicle
@@ -40,7 +49,8 @@ ENTRY_SETTLED = 0.05
 #: s within ARRIVED of the entry point after which the policy takes over even if not that still
 ENTRY_PATIENCE = 3.0
 #: who flies in each mission phase (the PositionController also flies the approach to a policy leg)
-FLYING = {Phase.POLICY: Pilot.POLICY, Phase.APPROACH: Pilot.MODEL, Phase.MODEL_LEG: Pilot.MODEL}
+FLYING = {Phase.POLICY: Pilot.POLICY, Phase.APPROACH: Pilot.MODEL, Phase.MODEL_LEG: Pilot.MODEL,
+          Phase.OPTIMAL: Pilot.OPTIMAL}
 #: phases of Mission mode in which the gate tracker follows the body
 MISSION_PHASES = frozenset(FLYING)
 #: HX_MIS_END values
@@ -59,7 +69,9 @@ class Navigator:
     State: mission (Mission or None), tracker (GateTracker or None), mission_state ("not started",
     "active", "complete"), plan (LegPlan or None: made at the next leg start), leg (the ModelLeg
     in flight, or None), flying (the Pilot of the leg in flight, or None), arrived_time (s within
-    ARRIVED of the entry point).
+    ARRIVED of the entry point), optimal (the OptimalPilot, None until first needed),
+    optimal_check (its PreflightResult, None until run), optimal_step (control steps since the
+    optimal leg started).
     """
 
     PHASES = MISSION_PHASES
@@ -67,6 +79,9 @@ class Navigator:
     def __init__(self, vehicle: Vehicle, mission=None):
         self.v = vehicle
         self.mission = self.own_geometry(self.looped(mission))
+        self.optimal: OptimalPilot | None = None
+        self.optimal_check: PreflightResult | None = None
+        self.optimal_step = 0
         self.reset()
 
     def reset(self) -> None:
@@ -135,8 +150,10 @@ class Navigator:
 
     def entry_point(self) -> np.ndarray:
         """(3,) NED point where the policy takes over: ENTRY_OFFSET before the target gate,
-        kept inside the mission area."""
+        kept inside the mission area; for the optimal pilot, its trajectory's start."""
         assert self.mission is not None and self.tracker is not None
+        if self.flying is Pilot.OPTIMAL and self.optimal is not None:
+            return np.array(self.optimal.start[0:3], dtype=float)
         track, k = self.mission.track, self.tracker.target
         own = self.pilot_track()
         if k == 0 and self.is_own_track():
@@ -172,6 +189,28 @@ class Navigator:
             self.enter()  # the leg towards the new target, with its pilot
         return True
 
+    # ---- the optimal pilot ----------------------------------------------------------------------
+    def optimal_preflight(self) -> PreflightResult:
+        """The optimal pilot's PreflightResult: made, solved and checked on the first call (the
+        body and physics the vehicle flies, the policy's own track), then kept. A new verdict
+        clears the leg plan."""
+        if self.optimal_check is None:
+            track = self.pilot_track()
+            if track is None:
+                self.optimal_check = PreflightResult(False, "no track to fly (the policy names none)", 0.0, 0)
+            else:
+                self.optimal = OptimalPilot(self.v.sim.airframes[0], track, self.v.config)
+                self.optimal_check = check_optimal(self.optimal)
+            self.plan = None
+        return self.optimal_check
+
+    def _start_optimal(self) -> None:
+        """The optimal leg begins: its clock at 0 from this step."""
+        assert self.optimal is not None
+        self.v.phase = Phase.OPTIMAL
+        self.optimal_step = 0
+        self.v.say(Severity.INFO, f"optimal: race start, optimum {self.optimal.fitness} gates in 12 s")
+
     # ---- flying the legs ------------------------------------------------------------------------
     def activate(self) -> None:
         """Mission mode begins: a finished tracker starts over, the legs are planned afresh."""
@@ -186,8 +225,12 @@ class Navigator:
         if self.plan is None:
             assert self.mission is not None
             mode = v.commander.pilot_mode
+            unfit = None
+            if mode is PilotMode.OPTIMAL:
+                check = self.optimal_preflight()
+                unfit = None if check.ok else check.reason
             self.plan = plan_legs(mode, self.mission.track, self.pilot_track(), self.is_own_track(),
-                                  v.commander.policy_fit())
+                                  v.commander.policy_fit(), optimal_unfit=unfit)
             v.say(Severity.INFO, f"pilot {mode.name.lower()}: {self.plan.summary()}")
         return self.plan
 
@@ -220,11 +263,24 @@ class Navigator:
             return
         pos, entry = v.kin[0], self.entry_point()
         if np.linalg.norm(pos - entry) <= ENTRY_SETTLED and np.linalg.norm(v.state[3:6]) < ENTRY_SETTLED:
-            v.phase = Phase.POLICY
+            self._hand_over()
         else:
             v.phase = Phase.APPROACH
             self.arrived_time = 0.0
             v.start_ramp(entry)
+            if pilot is Pilot.OPTIMAL:  # face the trajectory's start yaw, as it starts
+                assert self.optimal is not None
+                v.yaw_sp = float(v.ctrl.body_yaw(self.optimal.start[None])[0])
+
+    def _hand_over(self) -> None:
+        """The approach is done: the planned pilot takes the vehicle (and says so: a ground station
+        times a race from this STATUSTEXT, as the fitness flight counts from its start)."""
+        if self.flying is Pilot.OPTIMAL:
+            self._start_optimal()
+        else:
+            assert self.tracker is not None
+            self.v.phase = Phase.POLICY
+            self.v.say(Severity.INFO, f"policy: takes over at gate {self.tracker.target}")
 
     def command(self) -> np.ndarray | None:
         """The motor commands (n,) of the leg's pilot this step, or None when the vehicle's
@@ -240,6 +296,23 @@ class Navigator:
         elif v.phase is Phase.MODEL_LEG:
             assert self.leg is not None
             v.goal = self.leg.goal(v.state[0:3])
+        elif v.phase is Phase.OPTIMAL:
+            return self._optimal_command()
+        return None
+
+    def _optimal_command(self) -> np.ndarray | None:
+        """The optimal pilot's commands this step, or None after handing back to the commander."""
+        v, pilot, k = self.v, self.optimal, self.optimal_step
+        assert pilot is not None
+        if pilot.ended(k):
+            v.say(Severity.INFO, "optimal: the trajectory ends: holding")
+        elif (off := pilot.off_track(k, v.state)) > TRACK_LOST:
+            v.say(Severity.WARNING, f"optimal: {off:.1f} m off the trajectory: holding")
+        else:
+            self.optimal_step += 1
+            return pilot.act(k, v.state)
+        self.flying, self.leg = None, None
+        v.commander.hold()
         return None
 
     def _impatient(self) -> bool:
@@ -272,8 +345,8 @@ class Navigator:
             self.flying, self.leg = None, None
             v.commander.hold()
         elif gate is not None:
-            self.start_leg(from_policy=v.phase is Phase.POLICY)
+            self.start_leg(from_policy=v.phase in (Phase.POLICY, Phase.OPTIMAL))
         if v.phase is Phase.APPROACH and v.arrived() and (self._settled() or self._impatient()):
             if not self._settled():
                 v.say(Severity.WARNING, f"not settled after {ENTRY_PATIENCE:g} s: handing over anyway")
-            v.phase = Phase.POLICY
+            self._hand_over()

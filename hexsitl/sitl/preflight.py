@@ -6,6 +6,12 @@ it (where hexsitl's training episodes start, StartConfig.gate_offset), and lets 
 HX_PF_TIME seconds. It fails when the state stops being finite, the body leaves the track's
 crash box (the env's out-of-bounds rule, EnvConfig.bounds, which includes the ground), or the
 policy outputs a non-finite command. The vehicle's own simulator and state are never touched.
+
+The optimal pilot's check (`check_optimal`) is the same throwaway flight of its tracker: from the
+optimal trajectory's start state (at rest at the track start, where its leg begins) for the whole
+12 s fitness flight, by the same rules (finite, inside the crash box), and it also fails when
+there is no optimal flight to track (the solve did not converge, the body cannot hover). Its
+result carries the optimal fitness beside the gates the tracker passed.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hexsitl.env.config import EnvConfig, StartConfig
+from hexsitl.optimal.config import FITNESS_SECONDS
 from hexsitl.simulator import Simulator
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground import inside
@@ -24,12 +31,14 @@ ENTRY_OFFSET = StartConfig().gate_offset  # m before gate 0, where training epis
 
 @dataclass(frozen=True)
 class PreflightResult:
-    """ok: the policy held the body; reason: why not ('' when ok); flown: simulated s; gates passed."""
+    """ok: the pilot held the body; reason: why not ('' when ok); flown: simulated s; gates passed;
+    optimum: the optimal fitness the optimal pilot's tracker flew against (None for a policy)."""
 
     ok: bool
     reason: str
     flown: float
     gates: int
+    optimum: int | None = None
 
 
 def start_state(controller, track) -> np.ndarray:
@@ -64,3 +73,34 @@ def check_policy(pilot, airframe, config, controller, track, seconds: float) -> 
             return PreflightResult(False, f"{where} at {t:.2f} s", t, tracker.passed)
         tracker.update(p)
     return PreflightResult(True, "", steps * dt, tracker.passed)
+
+
+def check_optimal(pilot, seconds: float = FITNESS_SECONDS, body=None) -> PreflightResult:
+    """Fly `pilot` (an OptimalPilot, prepared here if not yet) for `seconds` from its trajectory's
+    start in a fresh Simulator of its body (or of `body`: a tracker flown on a body it was not
+    solved for) and physics; see the module doc."""
+    reason = pilot.prepare()
+    if reason is not None:
+        return PreflightResult(False, reason, 0.0, 0)
+    track, optimum = pilot.track, pilot.fitness
+    sim = Simulator(pilot.airframe if body is None else body, pilot.config)
+    lo, hi = EnvConfig().bounds(track)
+    state = np.array(pilot.start, dtype=float)
+    tracker = GateTracker(track)
+    tracker.resync(state[0:3])
+    dt = float(pilot.config.dt)
+    steps = int(round(seconds / dt))
+    for i in range(steps):
+        if pilot.ended(i):
+            return PreflightResult(True, "", i * dt, tracker.passed, optimum)
+        u = pilot.act(i, state)
+        state = np.asarray(sim.step(state[None], u[None])[0], dtype=float)
+        t = (i + 1) * dt
+        if not np.all(np.isfinite(state)) or bool(np.any(sim.invalid)):
+            return PreflightResult(False, f"diverged at {t:.2f} s", t, tracker.passed, optimum)
+        p = state[0:3]
+        if not inside(p, lo, hi):
+            where = "hit the ground" if p[2] > hi[2] else "left box"
+            return PreflightResult(False, f"{where} at {t:.2f} s", t, tracker.passed, optimum)
+        tracker.update(p)
+    return PreflightResult(True, "", steps * dt, tracker.passed, optimum)

@@ -1,0 +1,198 @@
+"""The optimal pilot (HX_PILOT = 3): the body's time-optimal flight tracked by the SITL vehicle.
+
+In-process with the real solver, simulator and PositionController: the tracker's periodic
+reference, its preflight check (passes on its body, fails on a body it was not solved for),
+the leg plan, a mission race timed from the hand-over against the optimal fitness, the
+off-trajectory failsafe and the refusal at arming. Integration tier: `hexsitl sitl --pilot
+optimal` raced over MAVLink by the pymavlink ground station, the gates counted by
+MISSION_ITEM_REACHED in 12 s from the race start against the optimal fitness.
+
+The vehicle's body, physics and track come from its policy file: tests/fixtures/sitl_policy_paper.onnx
+(tests/fixtures/make_paper_policy.py) is the hexacopter on circle in paper physics, where the
+solve takes about 2 s; its undertrained network never flies here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+from hexsitl.models.airframe import Airframe  # noqa: E402
+from hexsitl.models.control import PositionController  # noqa: E402
+from hexsitl.optimal import OptimalConfig, solve_optimal  # noqa: E402
+from hexsitl.optimal.gates import tile_steady  # noqa: E402
+from hexsitl.optimal.step import to_command  # noqa: E402
+from hexsitl.simulator import Simulator  # noqa: E402
+from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
+from hexsitl.sitl.geo import Home  # noqa: E402
+from hexsitl.sitl.leg_plan import Pilot, PilotMode, plan_legs  # noqa: E402
+from hexsitl.sitl.mission import Mission  # noqa: E402
+from hexsitl.sitl.modes import CommandResult, FlightMode, Phase, Severity  # noqa: E402
+from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot  # noqa: E402
+from hexsitl.sitl.params import ParamStore  # noqa: E402
+from hexsitl.sitl.policy_pilot import OnnxPilot  # noqa: E402
+from hexsitl.sitl.preflight import check_optimal  # noqa: E402
+from hexsitl.sitl.vehicle import Vehicle  # noqa: E402
+from hexsitl.tracks import load_track  # noqa: E402
+
+PAPER_POLICY = Path(__file__).parent / "fixtures" / "sitl_policy_paper.onnx"
+RACE_START = "optimal: race start"
+
+
+@pytest.fixture(scope="module")
+def contract():
+    return OnnxPilot(PAPER_POLICY).contract
+
+
+@pytest.fixture(scope="module")
+def pilot(contract):
+    p = OptimalPilot(contract.airframe, contract.track, contract.physics)
+    assert p.prepare() is None
+    return p
+
+
+def make_vehicle(policy_contract=None, mission="own", **params):
+    onnx = OnnxPilot(PAPER_POLICY)
+    if policy_contract is not None:
+        onnx.contract = policy_contract
+    body, cfg = onnx.contract.airframe, onnx.contract.physics
+    store = ParamStore()
+    for k, v in {"HX_PILOT": 3, "HX_MIS_LOOP": 1, **params}.items():
+        assert store.set(k, v) is None
+    track = onnx.contract.track if mission == "own" else mission
+    m = Mission.from_track(track, Home())
+    return Vehicle(Simulator(body, cfg), PositionController(body, cfg), store, pilot=onnx, mission=m)
+
+
+def fly(v, seconds, until=lambda v: False):
+    """Step up to `seconds`: ([(time, gate seq)], [(time, severity, text)]) and whether `until` held."""
+    gates, texts = [], []
+    for _ in range(int(round(seconds / v.dt))):
+        v.step()
+        for e in v.events:
+            if isinstance(e, GateReached):
+                gates.append((v.time, e.seq))
+            elif isinstance(e, StatusText):
+                assert len(e.text) <= 50, e.text
+                texts.append((v.time, e.severity, e.text))
+        v.events.clear()
+        if until(v):
+            return gates, texts, True
+    return gates, texts, False
+
+
+def take_off(v):
+    assert v.arm() is CommandResult.ACCEPTED
+    assert v.takeoff(2.0) is CommandResult.ACCEPTED
+    _, _, ok = fly(v, 20.0, lambda v: v.phase is Phase.HOLD)
+    assert ok
+
+
+def test_plan_legs_optimal():
+    own = load_track("circle")
+    other = dataclasses.replace(own, name="shifted")
+    plan = plan_legs(PilotMode.OPTIMAL, own, own, True, True)
+    assert plan.pilots == (Pilot.OPTIMAL,) * 4 and plan.summary() == "all legs optimal"
+    plan = plan_legs(PilotMode.OPTIMAL, other, own, False, True)
+    assert plan.pilots == (Pilot.MODEL,) * 4 and plan.reasons[0] == "optimal: not the optimal trajectory's track"
+    plan = plan_legs(PilotMode.OPTIMAL, own, own, True, True, optimal_unfit="left box at 0.52 s")
+    assert plan.pilots == (Pilot.MODEL,) * 4 and plan.reasons[0] == "optimal: left box at 0.52 s"
+    # auto keeps its rule: the policy on its own track, never the optimal pilot
+    assert plan_legs(PilotMode.AUTO, own, own, True, True).pilots == (Pilot.POLICY,) * 4
+
+
+def test_reference_is_the_solved_flight_repeated(pilot):
+    f = pilot.result.flight()
+    assert f.steady_start is not None and pilot.period == f.states.shape[0] - 1 - f.steady_start
+    tiled = tile_steady(f.states, f.steady_start, 4001)  # 40 s: far past the 12 s of the gains
+    for k in (0, 1, f.steady_start, 599, 600, 1199, 1200, 2500, 4000):
+        np.testing.assert_array_equal(pilot.reference(k), tiled[k])
+    assert not pilot.ended(10**6)
+    # on the reference, the command is the solved one (feed-forward only)
+    np.testing.assert_allclose(pilot.act(0, pilot.start), to_command(pilot.physics, pilot.v_ref[0]), atol=1e-12)
+    np.testing.assert_allclose(pilot.start[3:], 0.0)  # at rest at the track start
+    np.testing.assert_allclose(pilot.start[0:3], load_track("circle").start_position)
+
+
+def test_preflight_flies_the_optimum_and_fails_on_another_body(pilot, contract):
+    check = check_optimal(pilot)
+    assert check.ok and check.flown == pytest.approx(12.0)
+    assert check.optimum == pilot.fitness == solve_optimal(contract.airframe, contract.track, contract.physics,
+                                                           OptimalConfig()).fitness
+    assert check.gates >= 0.95 * check.optimum
+    # the hexacopter's trajectory and gains flown on another six-rotor body: it leaves the box
+    other = check_optimal(pilot, body=Airframe.load("tilted"))
+    assert not other.ok and other.reason.startswith("left box at ") and other.gates < check.gates
+
+
+def test_optimal_race_from_the_hand_over(pilot):
+    v = make_vehicle()
+    assert v.preflight_check().ok and v.navigator.optimal_check.optimum == pilot.fitness
+    take_off(v)
+    assert v.start_mission() is CommandResult.ACCEPTED
+    start = v.time
+    gates, texts, _ = fly(v, 20.0)
+    words = [t for _, _, t in texts]
+    assert words[:3] == ["pilot optimal: all legs optimal", "leg 0: optimal",
+                         f"optimal: race start, optimum {pilot.fitness} gates in 12 s"]
+    race = next(t for t, _, text in texts if text.startswith(RACE_START))  # the leg's clock starts here
+    assert race > start  # the PositionController's approach to the trajectory's start came first
+    in_race = [s for t, s in gates if race < t <= race + 12.0 + 1e-9]
+    assert len(in_race) >= 0.9 * pilot.fitness
+    assert in_race[:5] == [0, 1, 2, 3, 0]
+    assert v.phase is Phase.OPTIMAL and v.flying_now is Pilot.OPTIMAL and v.mode is FlightMode.MISSION
+
+
+def test_off_the_trajectory_holds(pilot):
+    v = make_vehicle()
+    take_off(v)
+    v.start_mission()
+    _, _, ok = fly(v, 20.0, lambda v: v.phase is Phase.OPTIMAL)
+    assert ok
+    fly(v, 0.5)
+    state = v.state.copy()
+    state[2] -= 2 * TRACK_LOST  # 2 m up, off the reference
+    v.set_state(state)
+    _, texts, _ = fly(v, 0.05)
+    assert (Severity.WARNING, "optimal: 2.0 m off the trajectory: holding") in [(s, t) for _, s, t in texts]
+    assert v.mode is FlightMode.HOLD and v.phase is Phase.HOLD
+
+
+def test_refused_at_arming_without_a_trajectory(contract):
+    v = make_vehicle(dataclasses.replace(contract, track=None), mission=load_track("circle"))
+    check = v.preflight_check()
+    assert not check.ok and check.reason.startswith("no track to fly")
+    assert v.arm() is CommandResult.DENIED and not v.armed
+    texts = [e for e in v.events if isinstance(e, StatusText)]
+    assert texts[-1].severity is Severity.CRITICAL and texts[-1].text.startswith("arm refused, optimal preflight: ")
+    # policy mode and auto mode keep their own checks (the optimal pilot is not consulted)
+    assert v.params.set("HX_PILOT", 2) is None and v.arm() is CommandResult.ACCEPTED
+
+
+def test_hx_pilot_range():
+    store = ParamStore()
+    assert store.set("HX_PILOT", 3) is None and store["HX_PILOT"] == 3
+    assert store.set("HX_PILOT", 4) is not None and store["HX_PILOT"] == 3
+
+
+@pytest.mark.integration
+def test_sitl_optimal_pilot_over_mavlink(pilot):
+    """`hexsitl sitl --pilot optimal` raced by the pymavlink ground station: MISSION_ITEM_REACHED in 12 s
+    from the race start (the vehicle's STATUSTEXT at the hand-over) against the optimal fitness."""
+    pytest.importorskip("pymavlink")
+    from hexsitl.sitl.ground_station import fly_mission
+
+    flight = fly_mission(PAPER_POLICY, gates=10_000, mission_s=18.0, timeout_s=120.0, pilot="optimal")
+    race = flight.text_time(RACE_START)
+    assert race is not None, flight.texts
+    assert any(t == f"optimal: race start, optimum {pilot.fitness} gates in 12 s" for _, t in flight.texts)
+    in_race = flight.gates_within(race, 12.0)
+    assert in_race >= 0.9 * pilot.fitness, (in_race, pilot.fitness, flight.events)
+    assert flight.gate_seqs[:4] == (0, 1, 2, 3)
+    assert flight.landed and flight.disarmed and flight.exit_code == 0
+    assert "handler errors 0" in (flight.sitl_summary or "")
