@@ -283,3 +283,26 @@ def test_log_folder_problems(tmp_path):
         assert list(logs.rglob("*.ulg")) == []
     finally:
         server.close()
+
+
+def test_recorder_shares_the_hook(tmp_path):
+    """`observers` beside the recorder (a live view, say) see every step; the recorder still logs the flight."""
+    from hexsitl.sitl.builder import build_server
+    from hexsitl.sitl.observer import fan_out
+
+    assert fan_out(None, None) is None and fan_out(None, len) is len
+    seen: list = []
+    server = build_server(POLICY, gcs="udpout:127.0.0.1:9", api=None, speed=0.0, log_dir=tmp_path,
+                          observers=[seen.append])
+    try:
+        v = server.vehicle
+        assert v.arm() == 0
+        server.run(1.0)
+        assert v.disarm() == 0
+        server.run(0.05)
+    finally:
+        server.close()
+    assert len(seen) == 105 and [r.armed for r in seen[:2]] == [True, True] and not seen[-1].armed
+    (path,) = tmp_path.rglob("*.ulg")
+    status = pyulog.ULog(str(path)).get_dataset("vehicle_status").data
+    assert list(status["arming_state"][[0, -1]]) == [2, 1] and len(status["timestamp"]) == 51  # 1 s at 50 Hz + disarm

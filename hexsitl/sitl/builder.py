@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 from hexsitl import __version__
@@ -19,6 +20,7 @@ from hexsitl.sitl.link import Endpoint, Link, load_signing_key
 from hexsitl.sitl.log_protocol import LogProtocol
 from hexsitl.sitl.mission import MIN_GATE_ALTITUDE, Mission
 from hexsitl.sitl.mission_protocol import MissionProtocol
+from hexsitl.sitl.observer import FlightObserver, fan_out
 from hexsitl.sitl.params import ParamProtocol, ParamStore
 from hexsitl.sitl.policy_pilot import OnnxPilot
 from hexsitl.sitl.recorder import UlogRecorder
@@ -84,7 +86,7 @@ def resolve_mission(track, info: PolicyMetadata, home: Home):
 def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, api: str | None = DEFAULT_API,
                  home: Home | None = None, speed: float | None = None, signing_key=None, log=None,
                  status=None, config: ServerConfig | None = None, pilot_mode: str | None = None,
-                 log_dir=None, ulog_rate: float = 50.0) -> Server:
+                 log_dir=None, ulog_rate: float = 50.0, observers: Sequence[FlightObserver] = ()) -> Server:
     """Load everything, check it early, and return a ready Server (sockets open, not running).
 
     Args:
@@ -96,6 +98,7 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
             parameters persist next to it. pilot_mode: "auto", "policy" or "model" (HX_PILOT), None =
             the persisted value. log_dir: the ULog folder (one PX4-style .ulg per armed flight,
             served by the log protocol); None: no ULog. ulog_rate: ULog samples per simulated second.
+        observers: more FlightObservers of the vehicle's steps (after the recorder), e.g. a live view.
     """
     home = home if home is not None else Home()
     log_dir = None if log_dir is None else check_log_dir(log_dir)
@@ -133,7 +136,8 @@ def build_server(policy, model=None, track=None, gcs: str | None = DEFAULT_GCS, 
     if log_dir is not None:
         rec = UlogRecorder(vehicle, log_dir, home, rate_hz=ulog_rate, ver_sw=f"hexsitl {__version__}",
                            airframe=airframe)
-        vehicle.observer = recorder = rec
+        recorder = rec
         log_protocol = LogProtocol(log_dir, active=lambda: rec.path)
+    vehicle.observer = fan_out(recorder, *observers)
     return Server(vehicle, links, telemetry, params, ParamProtocol(params), missions, home,
                   config=config, flight_log=flight_log, status=status, recorder=recorder, log_protocol=log_protocol)

@@ -54,3 +54,17 @@ class FlightObserver(Protocol):
     """Anything the vehicle can report its steps to (a flight recorder)."""
 
     def __call__(self, record: StepRecord) -> None: ...
+
+
+def fan_out(*observers: FlightObserver | None) -> FlightObserver | None:
+    """One observer that hands each StepRecord to every one of `observers` in order (None are
+    skipped; None if none is left, the single one itself if one is): the ULog recorder and a live
+    view, say, on the vehicle's one hook."""
+    kept = tuple(o for o in observers if o is not None)
+    if len(kept) <= 1:
+        return kept[0] if kept else None
+
+    def every(record: StepRecord) -> None:
+        for observer in kept:
+            observer(record)
+    return every
