@@ -21,9 +21,9 @@ What the topics hold (PX4's names and units; docs/sitl.md "Flight logs"):
 - setpoints where the pilot has them: while the PositionController flies (Takeoff, Hold, Land,
   RTL, a mission's approach and model-based legs) the position it follows, the attitude of its
   LQR reference (the hover attitude turned to its yaw setpoint) and a zero body-rate setpoint;
-  while the policy flies, the target gate's centre as the position setpoint and no attitude or
-  rate setpoint (the policy commands the motors directly);
-- hexsitl_pilot: who commands the motors (policy, model-based; none on the ground), the
+  while the policy (or the optimal pilot) flies, the target gate's centre as the position
+  setpoint and no attitude or rate setpoint (it commands the motors directly);
+- hexsitl_pilot: who commands the motors (policy, model-based, optimal; none on the ground), the
   target gate and the gates passed in this flight.
 
 The step itself only keeps the records that matter (one per sample, and those with events,
