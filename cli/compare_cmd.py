@@ -54,9 +54,12 @@ class _Display(TrainingsBar):
               help="Continue (or re-report) the comparison in this folder.")
 @click.option("--alpha", type=Finite(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
               help="Significance level of the verdicts (Holm-adjusted).")
+@click.option("--optimal", "optimal", type=click.Choice(["off", "cached", "solve"]), default="cached",
+              show_default=True, help="Each design's optimal fitness per task beside its gates: cached values only "
+              "(OUT/optimal_cache.sqlite), solve the missing ones (designs x tasks solves) and cache them, or off.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, evaluator, sets, backend, workers,
-            address, out, force, resume_dir, alpha, quiet):
+            address, out, force, resume_dir, alpha, optimal, quiet):
     """Train every design K times on every task and compare them with the standard hexacopter.
 
     Writes OUT/report/: radar plots of max and median fitness, box plots of fitness, lap time and
@@ -106,14 +109,18 @@ def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, ev
         raise click.exceptions.Abort() from None
     finally:
         display.stop()
-    files = write_compare_report(folder, alpha=alpha)
+    files = write_compare_report(folder, alpha=alpha, optimal=optimal)
     import json
 
-    rows = json.loads(files.data.read_text())["rows"]
+    data = json.loads(files.data.read_text())
+    rows, limits = data["rows"], {(r["task"], r["design"]): r for r in data.get("limits", [])}
     for r in rows:
         p = "-" if r["test"]["p"] is None else f"{r['test']['p']:.3g}"
+        lim = limits.get((r["task"], r["design"])) or {}
+        opt = (f"  optimum {lim['optimal_fitness']} (median {lim['median_ratio']:.0%})"
+               if lim.get("optimal_fitness") is not None and lim.get("median_ratio") is not None else "")
         click.echo(f"{r['task']:<12} {r['design']:<20} median {_g(r['median'])} vs {_g(r['baseline_median'])}  "
-                   f"U {_g(r['test']['u'])}  p {p}  {r['verdict']}")
+                   f"U {_g(r['test']['u'])}  p {p}  {r['verdict']}{opt}")
     click.echo(f"report     {files.html}")
 
 

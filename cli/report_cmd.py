@@ -19,7 +19,10 @@ from hexsitl.cli.options import force_option
 @click.option("--dpi", type=click.IntRange(30, 600), default=100, show_default=True, help="PNG resolution.")
 @click.option("--window", type=click.IntRange(1), help="Smoothing window of the reward curves in episodes "
               "(default: each run's dynamics_window, capped at a tenth of the episodes).")
-def report(runs, out, force, dpi, window):
+@click.option("--optimal", "optimal", type=click.Choice(["off", "cached", "solve"]), default="solve",
+              show_default=True, help="Each body's optimal fitness beside its policies' gates: solve the missing "
+              "ones (a few bodies per run; cached in RUN/optimal_cache.sqlite), cached values only, or off.")
+def report(runs, out, force, dpi, window, optimal):
     """Report evolution runs: fitness, diversity and learning dynamics over generations (bands
     across runs of a track), the best bodies, and reward curves of best body vs baseline.
 
@@ -28,5 +31,5 @@ def report(runs, out, force, dpi, window):
     from hexsitl.reports.report import write_report
 
     with output_folder(out, force=force, protect=runs) as tmp:
-        files = write_report(runs, tmp, dpi=dpi, window=window)
+        files = write_report(runs, tmp, dpi=dpi, window=window, optimal=optimal)
     click.echo(f"wrote {out / files.html.name} ({len(files.figures)} figures, {files.data.name})")

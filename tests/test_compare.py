@@ -256,3 +256,37 @@ def test_real_tiny_budget_comparison(tmp_path):
     [row] = comparison_table(comp)
     assert row.n == row.n_baseline == 1 and math.isfinite(row.test.u)
     assert (out / "report" / "index.html").is_file()
+
+
+def test_the_designs_optimal_fitness_beside_their_gates_cached_and_solved(tmp_path, finished):
+    from hexsitl.optimal import solve_optimal
+    from hexsitl.reports.compare_report import limit_rows
+    from hexsitl.reports.optimum import CACHE_FILE
+    from hexsitl.tracks import Track
+
+    out, _ = finished  # realistic physics: the default reads the cache only, and nothing is cached
+    comp = load_comparison(out)
+    assert limit_rows(out, comp, "off") == []
+    rows = limit_rows(out, comp, "cached")
+    assert len(rows) == 2 * 3 and all(r["optimum"] is None for r in rows) and not (out / CACHE_FILE).exists()
+    assert rows[0]["median"] == np.median(comp.samples["fitness"][rows[0]["task"]][rows[0]["design"]])
+    # a paper-physics comparison, solved on --resume --optimal solve, then read from its cache
+    small = tmp_path / "small"
+    args = ["compare", "--designs", "q=quadcopter", "--tasks", "circle", "--repeats", "2", "--steps", "100",
+            "--physics", "paper", "--evaluator", STANDIN, "--backend", "inline", "--quiet"]
+    result = CliRunner().invoke(cli, [*args, "--out", str(small)], catch_exceptions=False)
+    assert result.exit_code == 0 and "optimum" not in result.output
+    result = CliRunner().invoke(cli, ["compare", "--resume", str(small), "--optimal", "solve", "--quiet"],
+                                catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    data = json.loads((small / "report" / "comparison.json").read_text())
+    track = Track.load("circle")
+    for r in data["limits"]:
+        truth = solve_optimal(Airframe.load({"q": "quadcopter"}.get(r["design"], r["design"])), track, "paper")
+        assert r["optimal_fitness"] == truth.fitness and r["optimum"]["source"] == "solved"
+        assert r["median_ratio"] == r["median"] / truth.fitness
+    assert "optimum" in result.output and (small / CACHE_FILE).is_file()
+    again = limit_rows(small, load_comparison(small), "cached")
+    assert [r["optimal_fitness"] for r in again] == [r["optimal_fitness"] for r in data["limits"]]
+    assert {r["optimum"]["source"] for r in again} == {"cache"}
+    assert "Learned vs limit" in (small / "report" / "index.html").read_text()

@@ -4,6 +4,7 @@ synthetic run store written through RunStore's API, the PNGs and the self-contai
 from __future__ import annotations
 
 import base64
+import json
 import math
 from html.parser import HTMLParser
 
@@ -248,7 +249,8 @@ def test_report_cli_on_runs_made_by_the_evolution_runner(tmp_path):
     for seed in (3, 4):
         evolve(CONFIG.replace(seed=seed, fresh_seeds=1), tmp_path / f"run{seed}", ExecutionConfig(backend="inline"))
     result = CliRunner().invoke(cli, ["report", str(tmp_path / "run3"), str(tmp_path / "run4"),
-                                      "--out", str(tmp_path / "out"), "--dpi", "40"], catch_exceptions=False)
+                                      "--out", str(tmp_path / "out"), "--dpi", "40", "--optimal", "cached"],
+                           catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert "7 figures" in result.output and (tmp_path / "out" / "index.html").is_file()
     data = D.load_runs([tmp_path / "run3", tmp_path / "run4"])
@@ -308,3 +310,57 @@ def test_verdicts_test_the_cold_retrainings_by_value(tmp_path):
 
     wins = sum(r.vs_baseline_holm < 0.05 for r in rows)
     assert headline(rows).startswith(f"final best beats the baseline in {wins} of {len(rows)} runs")
+
+
+# ---- learned vs limit: the bodies' optimal fitness beside their policies' gates ---------------------
+def test_learned_vs_limit_solves_once_caches_and_reads_the_cache(tmp_path):
+    from hexsitl.optimal import solve_optimal
+    from hexsitl.reports.limits import run_limits
+    from hexsitl.reports.optimum import CACHE_FILE
+    from hexsitl.tracks import Track
+
+    run = D.load_run(_synthetic(tmp_path / "A"))
+    assert run_limits(run, "off") == []
+    cold = run_limits(run, "cached")  # nothing cached yet: no optimum, gates still shown
+    assert [r.body for r in cold] == ["final best", "generation-0 best", "hexacopter"]
+    assert all(r.optimum is None for r in cold) and not (tmp_path / "A" / CACHE_FILE).exists()
+    assert [r.run_gates for r in cold] == [6.0, 4.0, 5.0] and cold[0].fresh == (5.0,) and cold[2].fresh == (7.0,)
+    solved = run_limits(run, "solve")
+    track = Track.load("circle")
+    for r, genome in zip(solved, (GENOMES[2], GENOMES[0], standard_genome())):
+        truth = solve_optimal(Airframe.from_genome(genome, "5in"), track, "paper")
+        assert r.optimum.converged and r.optimum.fitness == truth.fitness and r.optimum.total_time == truth.total_time
+        assert r.ratio(r.run_gates) == r.run_gates / truth.fitness and 0 < r.ratio(r.run_gates) <= 1
+        assert r.ratio(r.median) == r.median / truth.fitness if r.fresh else math.isnan(r.ratio(r.median))
+    # generation 0's best is the hexacopter's genome: solved once, the baseline's is the cached value
+    assert [r.optimum.source for r in solved] == ["solved", "solved", "cache"]
+    again = run_limits(run, "cached")  # from RUN/optimal_cache.sqlite, no solve
+    assert [r.optimum.source for r in again] == ["cache"] * 3
+    assert [r.optimum.fitness for r in again] == [r.optimum.fitness for r in solved]
+    d = again[0].to_dict()
+    assert d["median_ratio"] == 5.0 / solved[0].optimum.fitness and d["run_ratio"] == 6.0 / solved[0].optimum.fitness
+    files = write_report([tmp_path / "A"], tmp_path / "report", dpi=40)  # the library default: cached
+    blob = json.loads(files.data.read_text())
+    assert [r["optimum"]["fitness"] for r in blob["limits"]] == [r.optimum.fitness for r in solved]
+    assert "Learned vs limit" in files.html.read_text()
+
+
+def test_an_optimal_fitness_runs_report_reads_the_optima_from_its_store(tmp_path):
+    from hexsitl.evolution.runner import evolve
+    from hexsitl.reports.limits import run_limits
+
+    cfg = CONFIG.replace(fitness="optimal", mu=2, lambda_=1, generations=1, fresh_seeds=2, init="around:hexacopter",
+                         hover_test="hexsitl.models.hover:hover")
+    run = evolve(cfg, tmp_path / "run", ExecutionConfig(backend="inline"))
+    data = D.load_run(run)
+    rows = run_limits(data, "cached")
+    assert rows and all(r.optimum.source == "run store" and r.run_gates is None for r in rows)
+    best = data.training_of(data.best_id)
+    assert rows[0].optimum.fitness == best.extra["optimal"]["fitness"] == best.fitness
+    assert rows[-1].optimum.fitness == data.trainings["baseline/0"].fitness
+    assert rows[0].fresh == tuple(t.fitness for k, t in sorted(data.trainings.items()) if k.startswith("fresh-best"))
+    result = CliRunner().invoke(cli, ["report", str(run), "--out", str(tmp_path / "rep"), "--dpi", "30",
+                                      "--optimal", "cached"])
+    assert result.exit_code == 0, result.output
+    blob = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert blob["limits"][0]["optimum"]["source"] == "run store"

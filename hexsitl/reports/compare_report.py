@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 from hexsitl import layout
@@ -36,10 +37,42 @@ def _design_rows(config) -> tuple:
     return tuple(rows)
 
 
-def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float = 0.05) -> ReportFiles:
+def limit_rows(out: Path, comp, mode) -> list[dict]:
+    """Every (task, design): its trainings' gates (n, median, max) beside the design's optimal fitness
+    on that task, and the ratios (optimum from OUT/optimal_cache.sqlite, or solved with mode solve)."""
+    from hexsitl.reports.compare import task_dir
+    from hexsitl.reports.optimum import OptimumCache, OptimumMode, body_optimum, gates_summary
+    from hexsitl.tracks import Track
+
+    mode = OptimumMode.parse(mode)
+    if mode is OptimumMode.OFF:
+        return []
+    cfg, cache, rows = comp.config, OptimumCache(out), []
+    designs = {d.label: d for d in cfg.designs}
+    for task in comp.tasks:
+        track = task_dir(out, cfg, task) / layout.TRACK
+        if not track.is_file():
+            continue
+        toml = Track.load(track).to_toml()  # canonical text: the cache key
+        for label in comp.designs:
+            d = designs[label]
+            o = body_optimum(d.genome, d.propeller, toml, cfg.physics, cache, mode, label)
+            n, median, best = gates_summary(comp.samples["fitness"][task][label])
+            rows.append({"task": task, "design": label, "optimum": None if o is None else o.to_dict(),
+                         "optimal_fitness": None if o is None else o.fitness, "n": n, "median": median,
+                         "max": best, "median_ratio": math.nan if o is None else o.ratio(median),
+                         "max_ratio": math.nan if o is None else o.ratio(best)})
+    return rows
+
+
+def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float = 0.05,
+                         optimal: str = "cached") -> ReportFiles:
     """Write the comparison report of the folder `out` (default into OUT/report); works mid-run.
 
-    The report folder is written beside its place and renamed into it when complete.
+    The report folder is written beside its place and renamed into it when complete. `optimal`
+    (`OptimumMode`): each design's optimal fitness per task beside its gates, "cached" (default:
+    only what OUT/optimal_cache.sqlite holds, never slow), "solve" (solve the missing ones, D x T
+    solves, and cache them) or "off".
 
     Files: radar_max.png, radar_median.png, box_fitness.png, box_lap_time.png,
     box_max_reward.png, comparison.csv, comparison.json and index.html.
@@ -48,13 +81,14 @@ def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float =
     comp = load_comparison(out)
     folder = Path(report_dir) if report_dir is not None else out / layout.REPORT_DIR
     rows = comparison_table(comp, alpha)
+    limits = limit_rows(out, comp, optimal)
     # OUT/report is the comparison's own, replaced whole; another folder must be new or empty
     with output_folder(folder, force=report_dir is None) as tmp:
-        names = _write(out, comp, rows, tmp, dpi, alpha)
+        names = _write(out, comp, rows, tmp, dpi, alpha, limits)
     return ReportFiles(folder / layout.REPORT_HTML, tuple(folder / n for n in names), folder / layout.COMPARE_JSON)
 
 
-def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str]:
+def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float, limits: list[dict]) -> list[str]:
     """The report's files, written into `tmp` (renamed into place afterwards); returns the figure names."""
     cfg = comp.config
     images, names = [], []
@@ -79,6 +113,7 @@ def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str
         w.writerows(["" if v is None else v for v in _cells(r)] for r in rows)
     data = {"format": "hexsitl-comparison", "config": cfg.to_dict(), "done": comp.done, "total": comp.total,
             "training_seconds": comp.seconds, "alpha": alpha, "rows": [r.to_dict() for r in rows],
+            "limits": limits,
             "samples": {m: {t: {d: v.tolist() for d, v in per.items()} for t, per in tasks.items()}
                         for m, tasks in comp.samples.items()}}
     (tmp / layout.COMPARE_JSON).write_text(json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n")
@@ -99,6 +134,15 @@ def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float) -> list[str
     page.section("Distributions").add(*images[2:])
     page.section(f"Each design against {cfg.baseline}").add(Table(_HEADER, tuple(_cells(r) for r in rows),
                                                                   text_columns=(0, 1, 15)))
+    if limits:
+        page.section("Learned vs limit (gates against the design's optimal fitness)").add(
+            Text("Optimal fitness: gates of the design's time-optimal flight within the 12 s fitness flight "
+                 "(hexsitl optimal). Ratio = gates / optimal fitness. '-': not in OUT/optimal_cache.sqlite "
+                 "(hexsitl compare --resume OUT --optimal solve computes and caches them).", note=True),
+            Table(("task", "design", "optimal fitness", "n", "median gates", "median ratio", "max gates",
+                   "max ratio"), tuple((r["task"], r["design"], r["optimal_fitness"], r["n"], r["median"],
+                                        r["median_ratio"], r["max"], r["max_ratio"]) for r in limits),
+                  text_columns=(0, 1)))
     page.section("Configuration").add(Text(f"{out / layout.COMPARE_CONFIG} (design genomes left out here)"),
                                       Pre(_toml(cfg)))
     write_page(page, tmp / layout.REPORT_HTML)

@@ -81,6 +81,7 @@ def load_run(run_dir, name: str | None = None) -> RunData:
         wanted = [k for k, t in trainings.items() if t.kind != TaskKind.INDIVIDUAL.value
                   or (best is not None and t.individual == best)]
         curves = {k: store.curve(k) for k in wanted if trainings[k].trained}
+        curves = {k: c for k, c in curves.items() if c[0].size}  # an optimal-fitness solve has no episodes
         return RunData(name=name or run_dir.resolve().name, path=store.run_dir, config=store.config,
                        status=store.meta("status"), generations=gens, individuals=individuals,
                        trainings=trainings, curves=curves, baseline=store.meta("baseline") or {})

@@ -121,14 +121,47 @@ def _verdict_title(rows) -> str:
     return "cold retrainings with fresh seeds\n" + F._wrap(V.headline(rows), width)
 
 
-def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None) -> ReportFiles:
+def _limits_section(page, runs, mode, blob: dict) -> None:
+    """Each body's policies' gates beside its optimal fitness (hexsitl.reports.limits)."""
+    from hexsitl.reports.limits import run_limits
+
+    rows = [r for run in runs for r in run_limits(run, mode)]
+    blob["limits"] = [r.to_dict() for r in rows]
+    if not rows:
+        return
+    sec = page.section("Learned vs limit (policies' gates against the body's optimal fitness)")
+    sec.add(Text("Optimal fitness: gates of the body's time-optimal flight within the 12 s fitness flight "
+                 "(hexsitl optimal; the fastest any controller could fly it in this physics). Ratio = a "
+                 "policy's gates / the optimal fitness; a policy above 1 would be a bug in the optimum. "
+                 "'-': not solved (hexsitl report --optimal solve computes it and caches it beside the run).",
+                 note=True))
+    table = []
+    for r in rows:
+        o = r.optimum
+        source = "-" if o is None else (o.source if o.converged else f"none: {o.reason}")
+        table.append((r.run, r.track, r.body, r.individual, None if o is None else o.fitness, source,
+                      r.run_gates, r.ratio(r.run_gates), len(r.fresh), r.median, r.ratio(r.median), r.best,
+                      r.ratio(r.best)))
+    sec.add(Table(("run", "track", "body", "id", "optimal fitness", "optimum from", "gates in the run", "ratio",
+                   "K fresh", "median gates (fresh)", "median ratio", "best gates (fresh)", "best ratio"),
+                  tuple(table), text_columns=(0, 1, 2, 5)))
+
+
+def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None,
+                 optimal: str = "cached") -> ReportFiles:
     """Write the report of the given runs into `out_dir` (created; existing report files replaced).
 
     Args:
         run_dirs: evolution run folders (RUN with RUN/run.sqlite).
         dpi: resolution of the PNG figures.
         window: smoothing window of the reward curves (default: each run's dynamics_window).
+        optimal: the bodies' optimal fitness beside their policies' gates (`OptimumMode`): "off",
+            "cached" (stored in an optimal-fitness run or cached beside the run; default) or
+            "solve" (solve the missing ones and cache them in RUN/optimal_cache.sqlite).
     """
+    from hexsitl.reports.optimum import OptimumMode
+
+    mode = OptimumMode.parse(optimal)
     from hexsitl import __version__
 
     runs = D.load_runs(run_dirs)
@@ -139,7 +172,10 @@ def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None
     page = Page("hexsitl evolution report")
     page.intro.append(Text(f"{len(runs)} run(s): " + ", ".join(f"{r.name} ({r.path})" for r in runs)))
     page.intro.append(Text("Bands are 95 % t-intervals of the mean. Fitness is gates passed in the 12 s "
-                           "evaluation flight.", note=True))
+                           "evaluation flight" + ("; in runs with fitness optimal (" + ", ".join(
+                               r.name for r in runs if r.config.optimal) + ") it is the gates of the body's "
+                               "time-optimal flight, no training" if any(r.config.optimal for r in runs)
+                               else "") + ".", note=True))
     page.section("Runs").add(Table(_RUN_HEADER, tuple(_run_row(r) for r in runs)))
 
     for track, group in D.group_by_track(runs).items():
@@ -167,6 +203,7 @@ def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None
                       "learning dynamics"))
 
     _verdict_section(page, runs, out, dpi, written, blob)
+    _limits_section(page, runs, mode, blob)
     best_sec = page.section("Best bodies")
     curve_sec = page.section("Episodic reward: best body vs baseline")
     for i, run in enumerate(runs):
