@@ -73,6 +73,9 @@ class _Printer:
             _section("5. exports")
         elif step is Step.SITL_FLIGHT and c.sitl:
             _section("6. the result as a MAVLink vehicle (pymavlink ground station, fast mode)")
+        elif step is Step.OPTIMAL_SITL and c.sitl and c.optimal:
+            _section("7. the optimal pilot as the same MAVLink vehicle (hexsitl sitl --pilot optimal: it tracks the "
+                     "body's time-optimal flight, no training)")
 
     def evolution_progress(self, progress) -> None:
         if self.display is not None:
@@ -114,6 +117,15 @@ class _Printer:
             crash = "crashed (" + r.crash.replace("_", " ") + ")" if r.crashed else "no crash"
             click.echo(f"evaluation flight (12 s from the start): {_gates(r.gates)}, {_lap(r.lap_time)}, "
                        f"{crash}; trajectory -> {shown / r.flight_drawing}")
+        elif step is Step.OPTIMUM and r is not None:
+            if r.converged:
+                laps = ", ".join(f"{t:.2f}" for t in r.lap_times)
+                share = "" if r.ratio is None else f" ({100 * r.ratio:.0f} % of it)"
+                click.echo(f"its time-optimal flight ({r.physics} physics, solved in {r.solve_seconds:.1f} s): optimal "
+                           f"fitness {_gates(r.fitness)} in 12 s (laps {laps} s, the last one the periodic steady "
+                           f"lap); the learned policy flies {_gates(r.policy_gates)}{share}")
+            else:
+                click.secho(f"no time-optimal flight: the solve did not converge ({r.status})", fg="yellow")
         elif step is Step.REPLAY:
             if r.path is not None:
                 beside = " and its time-optimal trajectory" if r.optimal else ""
@@ -134,6 +146,17 @@ class _Printer:
                        f"simulated time, the approach included")
             click.echo(f"{r.gates_reached} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: "
                        f"{self.evaluation_gates}); landed {r.landed}, disarmed {r.disarmed}")
+        elif step is Step.OPTIMAL_SITL and r is not None:
+            if r.skipped is not None:
+                click.secho(f"no optimal pilot flight: {r.skipped}", fg="yellow")
+                return
+            f = r.flight
+            start = "no race start heard" if r.race_start is None else f"races from {r.race_start:.2f} s"
+            click.echo(f"the model-based controller brings it to rest at the trajectory's start, then the optimal "
+                       f"pilot {start} (its STATUSTEXT); landed {f.landed}, disarmed {f.disarmed}")
+            click.echo(f"gates by MISSION_ITEM_REACHED: optimal pilot {_gates(r.gates)} in {r.seconds:g} s from its "
+                       f"race start; learned policy {_gates(r.policy_gates)} in {r.seconds:g} s from its mission's "
+                       f"start (approach included); the optimum {_gates(r.optimum)} in {r.seconds:g} s")
 
 
 @click.command()
@@ -144,13 +167,15 @@ class _Printer:
 @click.option("--generations", type=click.IntRange(0), default=None, help="Generations (default 2).")
 @click.option("--workers", type=int, default=0, show_default=True, help="Concurrent trainings (0 = cores).")
 @click.option("--sitl/--no-sitl", default=True, show_default=True, help="Fly the result as a MAVLink vehicle.")
-def demo(out_dir, force, track, steps, generations, workers, sitl):
+@click.option("--optimal/--no-optimal", default=True, show_default=True,
+              help="Solve the best body's time-optimal flight (drawn in the replay), race it with the optimal pilot.")
+def demo(out_dir, force, track, steps, generations, workers, sitl, optimal):
     """Hover and fly the standard hexacopter, evolve bodies on TRACK (a small run around the
     hexacopter), compare the best with the baseline, train its controller on, export it (ONNX,
     FMU, PX4) and race it as a MAVLink vehicle from a ground station."""
     from hexsitl.demo import DemoConfig, run_demo  # lazy: `hexsitl --help` imports every command module
 
-    given = dict(track=track, steps=steps, generations=generations, workers=workers, sitl=sitl)
+    given = dict(track=track, steps=steps, generations=generations, workers=workers, sitl=sitl, optimal=optimal)
     config = DemoConfig(**{k: v for k, v in given.items() if v is not None})
     printer = _Printer(config, Path(out_dir))
     try:

@@ -12,11 +12,15 @@ budget. The steps, in order (Step):
 3. EVOLUTION: a small run around the hexacopter with inheritance (docs/evolution.md), every body
    learning its controller with PPO, plus a fresh-seed retraining of the best body and baseline;
 4. BEST_BODY then FINAL_TRAINING: the best body, its controller trained on (as the paper's final
-   evaluations) and its 12 s evaluation flight; REPLAY: that flight's 3-D replay (best-race.html,
-   hexsitl.view; skipped, with the reason, where viser is not installed);
+   evaluations) and its 12 s evaluation flight; OPTIMUM: the best body's time-optimal flight
+   through the track (hexsitl.optimal, the run's physics), the limit its policy is measured
+   against; REPLAY: the evaluation flight's 3-D replay (best-race.html, hexsitl.view; the
+   optimal flight drawn beside it; skipped, with the reason, where viser is not installed);
 5. EXPORTS: ONNX controller (evaluated again with onnxruntime), PX4 parameters (when it
    hovers), FMU;
-6. SITL_FLIGHT: the ONNX policy as a MAVLink vehicle, raced from hexsitl.sitl.ground_station.
+6. SITL_FLIGHT: the ONNX policy as a MAVLink vehicle, raced from hexsitl.sitl.ground_station;
+7. OPTIMAL_SITL: the same vehicle with the optimal pilot (`hexsitl sitl --pilot optimal`: it
+   tracks the body's optimal flight), raced the same way and timed from its race start.
 
 A caller follows the run through a DemoObserver (the CLI prints each step from it). A new step
 is a Step member in its place, a function in `_STEPS`, and a field of DemoResult.
@@ -33,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from hexsitl.atomic import check_folder_target, output_folder
-from hexsitl.errors import ConfigError
+from hexsitl.errors import ConfigError, SitlError
 from hexsitl.evolution.config import PRESETS, EvolutionConfig, ExecutionConfig
 from hexsitl.evolution.results import export_best, summarise
 from hexsitl.evolution.runner import evolve
@@ -46,6 +50,10 @@ from hexsitl.learning.artifacts import AIRFRAME
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.hover import hover
 from hexsitl.models.plot import save_airframe_png
+from hexsitl.optimal import OptimalConfig, OptimalResult, solve_optimal
+from hexsitl.optimal.config import FITNESS_SECONDS
+from hexsitl.optimal.gates import tile_steady
+from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground_station import MissionFlight, fly_mission
 from hexsitl.tracks import Track
 from hexsitl.tracks.plot import save_track_png
@@ -59,6 +67,8 @@ SETPOINTS = ((0.0, 0.0, -1.0), (1.0, 0.0, -1.0), (1.0, 1.0, -2.0))
 REPLAY_FILE = "best-race.html"
 #: frames per second of flight time in that replay
 REPLAY_FPS = 25.0
+#: the STATUSTEXT with which the optimal pilot starts its race (hexsitl.sitl.navigator)
+RACE_START = "optimal: race start"
 
 
 @dataclass(frozen=True)
@@ -79,6 +89,11 @@ class DemoConfig:
     flight's 12 s), the ground station would stop early at `sitl_gate_cap` gates (the time
     decides), and the whole flight has `sitl_timeout_s` wall-clock s. `sitl_log`: a file name
     in the output folder for the vehicle's JSON-lines flight log (None: none, as `hexsitl demo`).
+    Optimum (`optimal`): the best body's time-optimal flight is solved (seconds) and, with
+    `sitl`, raced by the optimal pilot over MAVLink; its mission runs `optimal_approach_s`
+    simulated s longer than `sitl_mission_s`, the time the PositionController takes to bring the
+    body to the trajectory's start at rest, so that its race is timed over `sitl_mission_s` from
+    that start, as the optimal fitness is.
     """
 
     track: str = "circle"
@@ -100,6 +115,8 @@ class DemoConfig:
     sitl_gate_cap: int = 10_000
     sitl_timeout_s: float = 90.0
     sitl_log: str | None = None
+    optimal: bool = True
+    optimal_approach_s: float = 6.0
 
     def __post_init__(self):
         if isinstance(self.train_options, dict):
@@ -113,7 +130,7 @@ class DemoConfig:
             raise ConfigError(f"final_keep_best_every must be an integer >= 1, got {self.final_keep_best_every!r}")
         if not (isinstance(self.workers, int) and self.workers >= 0):
             raise ConfigError(f"workers must be an integer >= 0, got {self.workers!r}")
-        for name in ("setpoint_seconds", "sitl_mission_s", "sitl_timeout_s"):
+        for name in ("setpoint_seconds", "sitl_mission_s", "sitl_timeout_s", "optimal_approach_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be a positive number of seconds, got {value!r}")
@@ -145,9 +162,11 @@ class Step(Enum):
     EVOLUTION = "evolution"
     BEST_BODY = "best body"
     FINAL_TRAINING = "final training"
+    OPTIMUM = "optimum"
     REPLAY = "replay"
     EXPORTS = "exports"
     SITL_FLIGHT = "sitl flight"
+    OPTIMAL_SITL = "optimal sitl flight"
 
 
 @dataclass(frozen=True)
@@ -233,6 +252,61 @@ class FinalTrainingResult:
 
 
 @dataclass(frozen=True)
+class OptimumResult:
+    """The best body's time-optimal flight through the track (hexsitl.optimal, the run's physics).
+
+    converged and status: IPOPT's verdict (a flight that did not converge has no numbers);
+    fitness: the optimal fitness, gates in the 12 s fitness flight; total_time, steady_lap_time
+    (s) and lap_times; solve_seconds: the solve's wall time; policy_gates: the final training's
+    evaluation gates, the learned flight measured against it; gate_times: when the optimal
+    fitness flight passes each gate (s from its start), counted by the SITL's gate tracker
+    (the env's rule) on its positions, so len(gate_times) == fitness.
+    """
+
+    physics: str
+    converged: bool
+    status: str
+    fitness: int | None
+    total_time: float | None
+    steady_lap_time: float | None
+    lap_times: tuple[float, ...]
+    solve_seconds: float
+    policy_gates: float
+    gate_times: tuple[float, ...] = ()
+
+    def gates_within(self, seconds: float) -> int:
+        """Gates the optimal flight passes in its first `seconds` s."""
+        return sum(t <= seconds + 1e-9 for t in self.gate_times)
+
+    @property
+    def ratio(self) -> float | None:
+        """The learned policy's gates as a fraction of the optimal fitness (None without one)."""
+        return None if not self.fitness else self.policy_gates / self.fitness
+
+
+@dataclass(frozen=True)
+class OptimalSitlResult:
+    """The optimal pilot's race over MAVLink (`hexsitl sitl --pilot optimal` with the exported
+    policy's body, physics and track), or why there is none.
+
+    flight: what the ground station saw (None when skipped); race_start: the vehicle's time (s)
+    of its hand-over STATUSTEXT ("optimal: race start"); gates: MISSION_ITEM_REACHED heard in
+    `seconds` from it; optimum: the gates of the optimal flight in the same `seconds` (the
+    optimal fitness for 12 s);
+    policy_gates: the learned policy's SITL flight's gates (its mission's `seconds`, the approach
+    included); skipped: why there is no flight (no optimum, or the vehicle refused it), else None.
+    """
+
+    flight: MissionFlight | None
+    race_start: float | None
+    gates: int | None
+    seconds: float
+    optimum: int | None
+    policy_gates: int | None
+    skipped: str | None = None
+
+
+@dataclass(frozen=True)
 class ReplayResult:
     """The 3-D replay of the best body's evaluation flight (hexsitl.view), or why there is none.
 
@@ -265,7 +339,9 @@ class DemoResult:
 
     replay: the 3-D replay of the best body's race (its file `replay.path`, None when skipped);
     sitl: the SITL flight (hexsitl.sitl.ground_station.MissionFlight), None with `sitl` off;
-    sitl_log: the vehicle's flight log of that flight, None without one.
+    sitl_log: the vehicle's flight log of that flight, None without one. optimum: the best
+    body's time-optimal flight, optimal_sitl: the optimal pilot's race over MAVLink (None with
+    `optimal` off; optimal_sitl also with `sitl` off).
     """
 
     config: DemoConfig
@@ -278,13 +354,15 @@ class DemoResult:
     exports: ExportsResult
     sitl: MissionFlight | None
     sitl_log: Path | None = None
+    optimum: OptimumResult | None = None
+    optimal_sitl: OptimalSitlResult | None = None
 
 
 class DemoObserver:
     """What a caller hears while the demo runs; every hook does nothing here (subclass to follow the run).
 
     step_started(step, plan): before a step; plan is the EvolutionConfig of EVOLUTION, the
-    TrainConfig of FINAL_TRAINING, the DemoConfig of SITL_FLIGHT, else None.
+    TrainConfig of FINAL_TRAINING, the DemoConfig of SITL_FLIGHT and OPTIMAL_SITL, else None.
     step_done(step, result): after it, with the step's result (None for a step that was skipped).
     evolution_progress(progress): the evolution runner's progress events (its on_progress).
     """
@@ -303,9 +381,9 @@ class _Run:
     """One run's state: config, output folder (`out`, written into), observer and the results so far.
 
     final_evaluation: the final training's evaluation (EvalResult, with its flight), which the
-    replay draws without flying again; optimal: the best body's time-optimal trajectory (times
-    (K,), positions (K, 3) NED) for the replay to draw beside the race, None until a step before
-    REPLAY provides one (none does yet).
+    replay draws without flying again; optimal: the best body's time-optimal trajectory over
+    the 12 s fitness flight (times (K,), positions (K, 3) NED) for the replay to draw beside the
+    race, set by OPTIMUM (None without a converged optimum).
     """
 
     def __init__(self, config: DemoConfig, out: Path, observer: DemoObserver):
@@ -381,6 +459,36 @@ def _final_training(run: _Run) -> FinalTrainingResult:
                                crash=ev.crash if ev.crashed else None, flight_drawing=Path("best-flight.png"))
 
 
+def optimal_track(result: OptimalResult) -> tuple[np.ndarray, np.ndarray]:
+    """(times (K,), positions (K, 3) NED) of a converged optimum's 12 s fitness flight: the solved
+    flight with its steady lap repeated, sampled at its control period."""
+    f = result.flight()
+    dt = float(f.dt if f.dt is not None else result.dt or 0.01)
+    samples = int(round(FITNESS_SECONDS / dt)) + 1
+    states = tile_steady(f.states, f.steady_start, samples)
+    return np.arange(states.shape[0]) * dt, states[:, 0:3].copy()
+
+
+def _optimum(run: _Run) -> OptimumResult | None:
+    if not run.config.optimal:
+        return None
+    body: BestBodyResult = run.result(Step.BEST_BODY)
+    physics = run.evolution_config.physics
+    r = solve_optimal(body.airframe, run.track, physics, OptimalConfig())
+    times: tuple[float, ...] = ()
+    if r.converged:
+        run.optimal = optimal_track(r)
+        tracker = GateTracker(run.track)
+        t, p = run.optimal
+        tracker.resync(p[0])
+        times = tuple(float(t[i]) for i in range(1, len(t)) if tracker.update(p[i]) is not None)
+    final: FinalTrainingResult = run.result(Step.FINAL_TRAINING)
+    return OptimumResult(physics=str(physics), converged=bool(r.converged), status=r.status, fitness=r.fitness,
+                         total_time=r.total_time, steady_lap_time=r.steady_lap_time,
+                         lap_times=tuple(float(x) for x in r.lap_times), solve_seconds=float(r.solve_seconds),
+                         policy_gates=float(final.gates), gate_times=times)
+
+
 def race_replay(result: EvalResult, folder: Path, name: str = REPLAY_FILE, *, optimal=None,
                 fps: float = REPLAY_FPS) -> ReplayResult:
     """Write the 3-D replay of an evaluation's flight to the .html file `name` in `folder`; skipped
@@ -424,6 +532,29 @@ def _sitl_flight(run: _Run) -> MissionFlight | None:
                        timeout_s=c.sitl_timeout_s, log=None if c.sitl_log is None else run.out / c.sitl_log)
 
 
+def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
+    c = run.config
+    if not (c.sitl and c.optimal):
+        return None
+    optimum: OptimumResult | None = run.result(Step.OPTIMUM)
+    policy: MissionFlight | None = run.result(Step.SITL_FLIGHT)
+    fitness = None if optimum is None or optimum.fitness is None else optimum.gates_within(c.sitl_mission_s)
+    policy_gates = None if policy is None else policy.gates_reached
+    if optimum is None or optimum.fitness is None:
+        status = "not solved" if optimum is None else optimum.status
+        return OptimalSitlResult(None, None, None, c.sitl_mission_s, None, policy_gates,
+                                 skipped=f"no optimal flight to track ({status})")
+    try:
+        flight = fly_mission(run.out / "best.onnx", gates=c.sitl_gate_cap,
+                             mission_s=c.sitl_mission_s + c.optimal_approach_s, timeout_s=c.sitl_timeout_s,
+                             pilot="optimal")
+    except SitlError as exc:  # e.g. its preflight failed: arming refused (the vehicle says why)
+        return OptimalSitlResult(None, None, None, c.sitl_mission_s, fitness, policy_gates, skipped=str(exc))
+    start = flight.text_time(RACE_START)
+    gates = None if start is None else flight.gates_within(start, c.sitl_mission_s)
+    return OptimalSitlResult(flight, start, gates, c.sitl_mission_s, fitness, policy_gates)
+
+
 #: each step's function, in Step order
 _STEPS: dict[Step, Callable[[_Run], object]] = {
     Step.HEXACOPTER: _hexacopter,
@@ -431,9 +562,11 @@ _STEPS: dict[Step, Callable[[_Run], object]] = {
     Step.EVOLUTION: _evolution,
     Step.BEST_BODY: _best_body,
     Step.FINAL_TRAINING: _final_training,
+    Step.OPTIMUM: _optimum,
     Step.REPLAY: _replay,
     Step.EXPORTS: _exports,
     Step.SITL_FLIGHT: _sitl_flight,
+    Step.OPTIMAL_SITL: _optimal_sitl,
 }
 
 
@@ -442,7 +575,7 @@ def _plan(run: _Run, step: Step):
         return run.evolution_config
     if step is Step.FINAL_TRAINING:
         return run.config.final_train_config(run.evolution_config)
-    if step is Step.SITL_FLIGHT:
+    if step in (Step.SITL_FLIGHT, Step.OPTIMAL_SITL):
         return run.config
     return None
 
@@ -461,7 +594,8 @@ def run_steps(config: DemoConfig, out, observer: DemoObserver | None = None) -> 
                       final=r[Step.FINAL_TRAINING], replay=r[Step.REPLAY],  # type: ignore[arg-type]
                       exports=r[Step.EXPORTS],  # type: ignore[arg-type]
                       sitl=r[Step.SITL_FLIGHT],  # type: ignore[arg-type]
-                      sitl_log=Path(config.sitl_log) if config.sitl and config.sitl_log is not None else None)
+                      sitl_log=Path(config.sitl_log) if config.sitl and config.sitl_log is not None else None,
+                      optimum=r[Step.OPTIMUM], optimal_sitl=r[Step.OPTIMAL_SITL])  # type: ignore[arg-type]
 
 
 def run_demo(config: DemoConfig, out_dir, *, force: bool = False, observer: DemoObserver | None = None) -> DemoResult:

@@ -2,8 +2,9 @@
 
 One run (module fixture) of every step: hexacopter, model-based flight, a real evolution (1 + 1
 bodies, one generation, one PPO rollout of 32 envs x 64 steps per training, one fresh seed),
-the final training, the 3-D replay of its evaluation flight, the ONNX / PX4 / FMU exports and
-the SITL flight over MAVLink from the ground station (3 simulated s of mission). It prints
+the final training, the best body's time-optimal flight, the 3-D replay of its evaluation flight
+with that flight beside it, the ONNX / PX4 / FMU exports, the SITL flight over MAVLink from the
+ground station (3 simulated s of mission) and the optimal pilot's race over MAVLink. It prints
 through the CLI's printer, so the command's output is checked from the same run. About half a
 minute on 2 busy cores; nothing here depends on how long it took. The tiny policies fly no gates
 in the evaluation flight; the SITL vehicle flies the legs of a policy that fails its preflight
@@ -149,7 +150,7 @@ def test_the_replay_carries_the_best_bodys_race(demo):
 
     result, out, _, text = demo
     r = result.replay
-    assert r.skipped is None and r.path == Path(REPLAY_FILE) and not r.optimal
+    assert r.skipped is None and r.path == Path(REPLAY_FILE) and r.optimal == result.optimum.converged
     ev = evaluate(out / result.final.policy_dir)  # deterministic: the flight the demo replayed
     assert ev.gates == result.final.gates
     f = flight_of(ev).flight
@@ -164,9 +165,11 @@ def test_the_replay_carries_the_best_bodys_race(demo):
     n = result.best.airframe.n_rotors  # the best body's rotors, no more
     assert {f"{BODY}/rotor{i}" for i in range(n)} <= names and f"{BODY}/rotor{n}" not in names
     assert {f"/track/gate{i}" for i in range(4)} <= names and "/trail" in names
+    assert ("/optimal/path" in names) == r.optimal  # the time-optimal flight drawn beside the race
     title = next(m for _, m in rec["messages"] if m.get("name") == "/hud")["props"]["text"]
     assert title.startswith(f"best body: {result.final.gates:.0f} gate")
-    assert f"3-D replay of the race -> {out / r.path} ({r.frames} frames over {r.duration:.2f} s" in text
+    beside = " and its time-optimal trajectory" if r.optimal else ""
+    assert f"3-D replay of the race{beside} -> {out / r.path} ({r.frames} frames over {r.duration:.2f} s" in text
 
 
 def test_the_replay_is_skipped_with_a_note_without_viser(tmp_path, monkeypatch):
@@ -195,6 +198,37 @@ def test_sitl_flight_agrees_with_its_log(demo):
     assert f"mission time of {TINY.sitl_mission_s:g} s over: {s.gates_reached} of {TINY.sitl_gate_cap} gates" \
         in s.events
 
+
+
+def test_the_optimum_is_the_best_bodys_and_above_its_policy(demo):
+    from hexsitl.optimal import OptimalConfig, solve_optimal
+    from hexsitl.tracks import Track
+
+    result, _, _, text = demo
+    o = result.optimum
+    assert o is not None and o.converged and o.status == "Solve_Succeeded" and o.physics == "paper"
+    again = solve_optimal(result.best.airframe, Track.load(TINY.track), o.physics, OptimalConfig())  # deterministic
+    assert o.fitness == again.fitness and o.lap_times == pytest.approx(again.lap_times)
+    assert len(o.gate_times) == o.fitness  # the SITL's gate tracker on the optimal flight agrees with the solver
+    assert list(o.gate_times) == sorted(o.gate_times) and 0 < o.gate_times[0] and o.gate_times[-1] <= 12.0
+    assert o.policy_gates == result.final.gates <= o.fitness  # no policy above its optimum
+    assert o.ratio == pytest.approx(result.final.gates / o.fitness)
+    assert f"optimal fitness {o.fitness} gates in 12 s" in text
+
+
+def test_optimal_pilot_races_over_mavlink(demo):
+    result, _, _, text = demo
+    r, o = result.optimal_sitl, result.optimum
+    assert r is not None and r.skipped is None, r
+    f = r.flight
+    assert f.exit_code == 0 and "handler errors 0" in f.sitl_summary and f.landed and f.disarmed
+    assert any(t.startswith("vehicle: pilot optimal: all legs optimal") for t in f.events)
+    assert r.race_start == f.text_time("optimal: race start") and r.race_start is not None
+    assert r.seconds == TINY.sitl_mission_s and r.optimum == o.gates_within(TINY.sitl_mission_s)
+    assert r.gates == f.gates_within(r.race_start, TINY.sitl_mission_s) >= 0.9 * r.optimum
+    assert f.gate_seqs[:4] == (0, 1, 2, 3) and r.policy_gates == result.sitl.gates_reached
+    assert (f"gates by MISSION_ITEM_REACHED: optimal pilot {r.gates} gates in {r.seconds:g} s from its race start; "
+            f"learned policy ") in text and f"the optimum {r.optimum} gates in {r.seconds:g} s" in text
 
 
 def test_sitl_flight_agrees_with_the_vehicles_flight_log(demo):
@@ -229,12 +263,14 @@ def test_defaults_are_the_demo_budget():
     final = c.final_train_config(evo)
     assert (final.steps, final.threads, final.keep_best_every, final.random_gate) == (3_000_000, 1, 500_000, 0.75)
     assert (c.sitl_mission_s, c.sitl_gate_cap) == (12.0, 10_000)
+    assert (c.optimal, c.optimal_approach_s) == (True, 6.0)
 
 
 @pytest.mark.parametrize("changes", [dict(final_steps=0), dict(final_threads=0), dict(sitl_mission_s=0.0),
                                      dict(sitl_timeout_s=float("nan")), dict(workers=-1), dict(mu=0),
                                      dict(final_keep_best_every=0), dict(train_options={"steps": 5}),
-                                     dict(sitl_log="../outside.jsonl"), dict(sitl_log="")])
+                                     dict(sitl_log="../outside.jsonl"), dict(sitl_log=""),
+                                     dict(optimal_approach_s=0.0)])
 def test_bad_config_is_refused(changes):
     with pytest.raises(ConfigError):
         DemoConfig(**changes)

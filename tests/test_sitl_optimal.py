@@ -99,7 +99,7 @@ def test_plan_legs_optimal():
     plan = plan_legs(PilotMode.OPTIMAL, own, own, True, True)
     assert plan.pilots == (Pilot.OPTIMAL,) * 4 and plan.summary() == "all legs optimal"
     plan = plan_legs(PilotMode.OPTIMAL, other, own, False, True)
-    assert plan.pilots == (Pilot.MODEL,) * 4 and plan.reasons[0] == "optimal: not the optimal trajectory's track"
+    assert plan.pilots == (Pilot.MODEL,) * 4 and plan.reasons[0] == "optimal: not its track"
     plan = plan_legs(PilotMode.OPTIMAL, own, own, True, True, optimal_unfit="left box at 0.52 s")
     assert plan.pilots == (Pilot.MODEL,) * 4 and plan.reasons[0] == "optimal: left box at 0.52 s"
     # auto keeps its rule: the policy on its own track, never the optimal pilot

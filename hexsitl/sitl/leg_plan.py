@@ -145,7 +145,7 @@ def plan_legs(mode: PilotMode, track, own_track, is_own: bool, policy_fit: bool,
     """
     n = track.n_gates
     if mode is PilotMode.OPTIMAL:
-        why = optimal_unfit or ("" if is_own else "not the optimal trajectory's track")
+        why = optimal_unfit or ("" if is_own else "not its track")
         if why:
             return LegPlan((Pilot.MODEL,) * n, (f"optimal: {why}",) * n)
         return LegPlan((Pilot.OPTIMAL,) * n, ("",) * n)
