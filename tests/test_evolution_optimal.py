@@ -205,3 +205,43 @@ def test_the_fitness_field_its_defaults_and_refusals(tmp_path):
     refused = CliRunner().invoke(cli, ["evolve", "--resume", str(run), "--fitness", "ppo"])
     assert refused.exit_code != 0 and "--fitness cannot change on --resume" in str(refused.exception)
     assert OPTIMAL_EVALUATOR == "hexsitl.evolution.optimal_fitness:solve_and_score"
+
+
+class _Hovers:
+    """A hover-test plugin's verdict: feasible, whatever the body (so the solver meets bodies that cannot hover)."""
+
+    feasible = True
+
+    def to_dict(self) -> dict:
+        return {"feasible": True}
+
+
+def always_hovers(airframe, mode: str = "free") -> _Hovers:
+    """Hover-test plugin that lets every body through."""
+    return _Hovers()
+
+
+def test_a_body_the_solver_refuses_scores_zero_in_a_run_and_its_child_solves_cold(tmp_path):
+    from hexsitl.evolution.population import draw_initial
+
+    base = EvolutionConfig(track="circle", fitness="optimal", mu=1, lambda_=1, generations=1, fresh_seeds=0,
+                           baseline_replicates=0, hover_test="test_evolution_optimal:always_hovers",
+                           evaluator="test_evolution_standin:evaluate")
+    # the first run seed whose initial body cannot hover (the plugin lets it through)
+    seed = next(s for s in range(50) if not hover(Airframe.from_genome(
+        draw_initial(base.replace(seed=s), 0, always_hovers).genome, "5in")).feasible)
+    run = evolve(base.replace(seed=seed), tmp_path / "run", ExecutionConfig(backend="inline"))
+    with RunStore.open(run) as store:
+        rows = {t.individual: t for t in store.trainings("individual")}
+        bodies = {r.id: r for r in store.individuals()}
+    refused = rows[0].extra
+    assert rows[0].trained and rows[0].fitness == 0.0 and refused["secondary"] is None
+    assert not refused["optimal"]["converged"] and refused["optimal"]["reason"].startswith("HoverError")
+    assert bodies[1].parent == 0 and not rows[1].extra["warm_start"]  # no flight to start from: cold
+    child = rows[1].extra["optimal"]
+    if hover(Airframe.from_genome(bodies[1].genome, "5in")).feasible:
+        assert child["converged"] == (rows[1].fitness > 0)
+    else:
+        assert child["reason"].startswith("HoverError") and rows[1].fitness == 0.0
+    s = summarise(run)
+    assert s["individuals"][0]["optimal"]["reason"] == refused["optimal"]["reason"]
