@@ -48,6 +48,7 @@ from hexsitl.flight import fly_setpoints
 from hexsitl.learning import EvalResult, TrainConfig, evaluate, train
 from hexsitl.learning.artifacts import AIRFRAME
 from hexsitl.models.airframe import Airframe
+from hexsitl.models.dynamics import Physics, PhysicsConfig
 from hexsitl.models.hover import hover
 from hexsitl.models.plot import save_airframe_png
 from hexsitl.optimal import OptimalConfig, OptimalResult, solve_optimal
@@ -55,6 +56,7 @@ from hexsitl.optimal.config import FITNESS_SECONDS
 from hexsitl.optimal.gates import tile_steady
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground_station import MissionFlight, fly_mission
+from hexsitl.sitl.optimal_pilot import OptimalPilot
 from hexsitl.tracks import Track
 from hexsitl.tracks.plot import save_track_png
 from hexsitl.view.deps import require_viser
@@ -477,6 +479,8 @@ def _optimum(run: _Run) -> OptimumResult | None:
     r = solve_optimal(body.airframe, run.track, physics, OptimalConfig())
     times: tuple[float, ...] = ()
     if r.converged:
+        # the optimal pilot's reference and gains, cached for the vehicle OPTIMAL_SITL starts (no second solve)
+        OptimalPilot(body.airframe, run.track, PhysicsConfig(Physics.parse(physics))).adopt(r)
         run.optimal = optimal_track(r)
         tracker = GateTracker(run.track)
         t, p = run.optimal

@@ -28,12 +28,13 @@ from hexsitl.optimal import OptimalConfig, solve_optimal  # noqa: E402
 from hexsitl.optimal.gates import tile_steady  # noqa: E402
 from hexsitl.optimal.step import to_command  # noqa: E402
 from hexsitl.simulator import Simulator  # noqa: E402
+from hexsitl.sitl import optimal_cache  # noqa: E402
 from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
 from hexsitl.sitl.leg_plan import Pilot, PilotMode, plan_legs  # noqa: E402
 from hexsitl.sitl.mission import Mission  # noqa: E402
 from hexsitl.sitl.modes import CommandResult, FlightMode, Phase, Severity  # noqa: E402
-from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot  # noqa: E402
+from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot, forget  # noqa: E402
 from hexsitl.sitl.params import ParamStore  # noqa: E402
 from hexsitl.sitl.policy_pilot import OnnxPilot  # noqa: E402
 from hexsitl.sitl.preflight import check_optimal  # noqa: E402
@@ -49,10 +50,25 @@ def contract():
     return OnnxPilot(PAPER_POLICY).contract
 
 
+@pytest.fixture(scope="module", autouse=True)
+def cache_dir(tmp_path_factory):
+    """A fresh disk cache for this module (the vehicles it starts inherit it)."""
+    with pytest.MonkeyPatch.context() as mp:
+        path = tmp_path_factory.mktemp("cache")
+        mp.setenv("HEXSITL_CACHE_DIR", str(path))
+        yield path
+
+
 @pytest.fixture(scope="module")
-def pilot(contract):
+def solved(contract):
+    return solve_optimal(contract.airframe, contract.track, contract.physics, OptimalConfig())
+
+
+@pytest.fixture(scope="module")
+def pilot(contract, cache_dir):
+    forget()
     p = OptimalPilot(contract.airframe, contract.track, contract.physics)
-    assert p.prepare() is None
+    assert p.prepare() is None and p.result is not None  # solved here: the cache was empty
     return p
 
 
@@ -106,8 +122,9 @@ def test_plan_legs_optimal():
     assert plan_legs(PilotMode.AUTO, own, own, True, True).pilots == (Pilot.POLICY,) * 4
 
 
-def test_reference_is_the_solved_flight_repeated(pilot):
-    f = pilot.result.flight()
+def test_reference_is_the_solved_flight_repeated(pilot, solved):
+    f = solved.flight()  # the solve is deterministic: the pilot's is the same flight
+    assert pilot.fitness == solved.fitness and pilot.steady_start == f.steady_start
     assert f.steady_start is not None and pilot.period == f.states.shape[0] - 1 - f.steady_start
     tiled = tile_steady(f.states, f.steady_start, 4001)  # 40 s: far past the 12 s of the gains
     for k in (0, 1, f.steady_start, 599, 600, 1199, 1200, 2500, 4000):
@@ -119,11 +136,24 @@ def test_reference_is_the_solved_flight_repeated(pilot):
     np.testing.assert_allclose(pilot.start[0:3], load_track("circle").start_position)
 
 
-def test_preflight_flies_the_optimum_and_fails_on_another_body(pilot, contract):
+def test_disk_cache_round_trip(pilot, contract, cache_dir):
+    assert (cache_dir / "optimal" / f"{pilot.key}.npz").is_file()
+    forget()  # as a new process: only the disk cache knows the reference
+    again = OptimalPilot(contract.airframe, contract.track, contract.physics)
+    assert again.prepare() is None and again.result is None and again.key == pilot.key
+    for name in ("x_ref", "v_ref", "K"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(pilot, name))
+    assert (again.fitness, again.steady_start, again.period) == (pilot.fitness, pilot.steady_start, pilot.period)
+    assert check_optimal(again) == check_optimal(pilot)
+    # another body is another key: not taken from this cache
+    other = OptimalPilot(Airframe.load("tilted"), contract.track, contract.physics)
+    assert other.key != pilot.key and optimal_cache.load(other.key) is None
+
+
+def test_preflight_flies_the_optimum_and_fails_on_another_body(pilot, solved):
     check = check_optimal(pilot)
     assert check.ok and check.flown == pytest.approx(12.0)
-    assert check.optimum == pilot.fitness == solve_optimal(contract.airframe, contract.track, contract.physics,
-                                                           OptimalConfig()).fitness
+    assert check.optimum == pilot.fitness == solved.fitness
     assert check.gates >= 0.95 * check.optimum
     # the hexacopter's trajectory and gains flown on another six-rotor body: it leaves the box
     other = check_optimal(pilot, body=Airframe.load("tilted"))

@@ -5,8 +5,9 @@
 track start, one start-up lap then the periodic steady lap) in the physics the vehicle flies, and
 the time-varying LQR gains along it (`hexsitl.optimal.tracker.gains`: the simulator's own step
 linearised at every 10 ms sample). `prepare()` does both once (seconds in paper physics, about
-20 s in realistic physics) and caches them per (body, track, physics) for the process, so a
-second vehicle, a reboot or a pilot switch pays nothing.
+20 s in realistic physics) and caches them per (body, track, physics, settings) for the process
+and on disk (`optimal_cache`), so a second vehicle, a reboot, a pilot switch or a vehicle started
+after `adopt` (the demo's own solve) pays nothing.
 
 Flying: `act(k, state)` is the command of the k-th control step since the optimal leg started
 (time counts from the leg's start, where the body is at rest at the trajectory's start state).
@@ -23,78 +24,107 @@ import numpy as np
 
 from hexsitl.errors import HexsitlError
 from hexsitl.models.dynamics import Physics, PhysicsConfig
-from hexsitl.optimal import OptimalConfig, OptimalResult, solve_optimal
+from hexsitl.optimal import OptimalConfig, OptimalResult, solve_optimal, tracker
 from hexsitl.optimal.step import to_command
-from hexsitl.optimal.tracker import gains
+from hexsitl.sitl import optimal_cache
 
 #: fraction of the 12 s gain horizon after which step k is mapped back by whole steady laps
 PERIODIC_FROM = 0.5
 #: m: the optimal leg is given up (the vehicle holds) when the body is this far off the reference
 TRACK_LOST = 1.0
 
-_CACHE: dict = {}
+_MEMORY: dict = {}  # cache key -> (OptimalResult or None, reason or None, reference arrays or None)
 
 
-def _key(airframe, track, config: PhysicsConfig) -> tuple:
-    return (airframe.name, np.asarray(airframe.genome).tobytes(), track.name,
-            np.asarray(track.gate_positions).tobytes(), np.asarray(track.gate_yaws).tobytes(), bool(track.loop),
-            repr(config))
+def forget() -> None:
+    """Drop the process's memo of solved references (as a new process starts; the disk cache stays)."""
+    _MEMORY.clear()
+
+
+def _tracker_settings() -> dict:
+    return {**{f"w_{k}": v for k, v in tracker.WEIGHTS.items()}, "command_weight": tracker.COMMAND_WEIGHT}
 
 
 class OptimalPilot:
     """The tracker of one body's optimal flight through one track (see the module doc).
 
-    Attributes (after `prepare()`): result (OptimalResult), reason (why there is no flight to
-    track, or None), x_ref (T + 1, nx) and v_ref (T, n) the reference in the solver's command
-    variable, K (T, n, nx) the gains, start (nx,) the trajectory's start state (at rest).
+    Args: airframe, track, config (the PhysicsConfig the vehicle flies); disk: use the disk cache
+    (`optimal_cache`) besides the process's own.
+    Attributes (after `prepare()`): reason (why there is no flight to track, or None); result
+    (the OptimalResult when solved or adopted in this process, None when the reference came from
+    the disk cache); fitness (the optimal fitness); x_ref (T + 1, nx) and v_ref (T, n) the
+    reference in the solver's command variable; K (T, n, nx) the gains; steady_start (sample of
+    the steady lap's start, None without one) and period (its steps); start (nx,) the
+    trajectory's start state (at rest).
     """
 
-    def __init__(self, airframe, track, config: PhysicsConfig):
-        self.airframe, self.track, self.config = airframe, track, config
+    def __init__(self, airframe, track, config: PhysicsConfig, disk: bool = True):
+        self.airframe, self.track, self.config, self.disk = airframe, track, config, disk
         self.physics: Physics = config.physics
+        self.key = optimal_cache.cache_key(airframe, track, config, OptimalConfig().to_dict(), _tracker_settings())
         self.result: OptimalResult | None = None
         self.reason: str | None = None
+        self.fitness: int | None = None
+        self.steady_start: int | None = None
         self.period: int | None = None  # steps of the steady lap (None: no steady lap)
         self._base: int | None = None  # first sample of the periodic mapping (None: none)
         self._prepared = False
 
     # ---- the solve -------------------------------------------------------------------------------
     def prepare(self) -> str | None:
-        """Solve (or take from the cache) the optimum and its gains; returns why not (None: ready)."""
+        """Solve (or take from a cache) the optimum and its gains; returns why not (None: ready)."""
         if self._prepared:
             return self.reason
-        key = _key(self.airframe, self.track, self.config)
-        if key not in _CACHE:
-            _CACHE[key] = self._solve()
-        self.result, self.reason, ref = _CACHE[key]
-        if ref is not None:
-            self.x_ref, self.v_ref, self.K = ref
-            f = self.result.flight()
-            rows = f.states.shape[0] - 1
-            self.period = None if f.steady_start is None else rows - f.steady_start
-            steps = self.v_ref.shape[0]
-            base = None
-            if self.period is not None and f.steady_start is not None:
-                base = max(f.steady_start, int(steps * PERIODIC_FROM) - self.period)
-                if base + self.period > steps:
-                    base = None
-            self._base = base
-        self._prepared = True
+        if self.key not in _MEMORY:
+            arrays = optimal_cache.load(self.key) if self.disk else None
+            _MEMORY[self.key] = (None, None, arrays) if arrays is not None else self._solve()
+        self._take(*_MEMORY[self.key])
         return self.reason
+
+    def adopt(self, result: OptimalResult) -> OptimalPilot:
+        """Track `result` (a solve of this body, track and physics made elsewhere, e.g. by the demo)
+        and cache it, in the process and on disk, for a vehicle flying the same."""
+        entry = self._reference(result)
+        _MEMORY[self.key] = entry
+        self._prepared = False
+        self._take(*entry)
+        return self
 
     def _solve(self):
         try:
             result = solve_optimal(self.airframe, self.track, self.config, OptimalConfig())
         except HexsitlError as exc:  # a body that cannot hover, a track the solver refuses
             return None, f"no optimal flight: {exc}", None
+        return self._reference(result)
+
+    def _reference(self, result: OptimalResult):
         if not result.converged:
             return result, f"no optimal flight ({result.status}: {result.reason})", None
-        return result, None, gains(result, self.airframe, self.config)
+        x_ref, v_ref, K = tracker.gains(result, self.airframe, self.config)
+        f = result.flight()
+        arrays = {"x_ref": x_ref, "v_ref": v_ref, "K": K, "fitness": np.int64(result.fitness or 0),
+                  "steady_start": np.int64(-1 if f.steady_start is None else f.steady_start),
+                  "rows": np.int64(f.states.shape[0] - 1)}
+        if self.disk:
+            optimal_cache.store(self.key, arrays)
+        return result, None, arrays
 
-    @property
-    def fitness(self) -> int | None:
-        """The optimal fitness: gates of the solved flight in the 12 s fitness flight (None unsolved)."""
-        return None if self.result is None else self.result.fitness
+    def _take(self, result, reason, arrays) -> None:
+        self.result, self.reason = result, reason
+        self._prepared = True
+        if arrays is None:
+            return
+        self.x_ref, self.v_ref, self.K = arrays["x_ref"], arrays["v_ref"], arrays["K"]
+        self.fitness = int(arrays["fitness"])
+        steady = int(arrays["steady_start"])
+        self.steady_start = None if steady < 0 else steady
+        self.period = None if self.steady_start is None else int(arrays["rows"]) - self.steady_start
+        steps, base = self.v_ref.shape[0], None
+        if self.period is not None and self.steady_start is not None:
+            base = max(self.steady_start, int(steps * PERIODIC_FROM) - self.period)
+            if base + self.period > steps:
+                base = None
+        self._base = base
 
     @property
     def start(self) -> np.ndarray:
