@@ -226,3 +226,24 @@ def test_sitl_optimal_pilot_over_mavlink(pilot):
     assert flight.gate_seqs[:4] == (0, 1, 2, 3)
     assert flight.landed and flight.disarmed and flight.exit_code == 0
     assert "handler errors 0" in (flight.sitl_summary or "")
+
+
+@pytest.mark.slow
+def test_optimal_race_in_realistic_physics():
+    """The realistic optimum (motor lag, rotor drag; a 20 s solve) raced in-process from the hand-over:
+    tests/fixtures/sitl_policy.onnx is the hexacopter on circle in realistic physics (103 of 103 measured)."""
+    forget()
+    onnx = OnnxPilot(Path(__file__).parent / "fixtures" / "sitl_policy.onnx")
+    body, cfg = onnx.contract.airframe, onnx.contract.physics
+    assert cfg.physics.value == "realistic"
+    store = ParamStore()
+    assert store.set("HX_PILOT", 3) is None and store.set("HX_MIS_LOOP", 1) is None
+    v = Vehicle(Simulator(body, cfg), PositionController(body, cfg), store, pilot=onnx,
+                mission=Mission.from_track(onnx.contract.track, Home()))
+    check = v.preflight_check()
+    assert check.ok and check.gates >= 0.95 * check.optimum
+    take_off(v)
+    assert v.start_mission() is CommandResult.ACCEPTED
+    gates, texts, _ = fly(v, 20.0)
+    race = next(t for t, _, text in texts if text.startswith(RACE_START))
+    assert sum(race < t <= race + 12.0 + 1e-9 for t, _ in gates) >= 0.9 * check.optimum
