@@ -364,3 +364,5 @@ def test_an_optimal_fitness_runs_report_reads_the_optima_from_its_store(tmp_path
     assert result.exit_code == 0, result.output
     blob = json.loads((tmp_path / "rep" / "report.json").read_text())
     assert blob["limits"][0]["optimum"]["source"] == "run store"
+    assert not list((tmp_path / "rep").glob("dynamics_*.png"))  # nothing was trained in the search
+    assert (tmp_path / "rep" / "fitness_circle.png").is_file()

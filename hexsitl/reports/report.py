@@ -195,6 +195,10 @@ def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None
                       out / f"fitness_{name}.png", dpi, written)
         sec.add(Image(png, f"Mean and max fitness and diversity of the population after each generation "
                            f"({len(group)} run(s); band across runs).", "fitness and diversity"))
+        if all(r.config.optimal for r in group):  # the search trained nothing: no learning dynamics
+            sec.add(Text("No learning-dynamics figure: the runs' bodies were solved (fitness optimal), "
+                         "not trained.", note=True))
+            continue
         png = _figure(F.dynamics_figure(dynamics, f"{track}: learning dynamics of the population"),
                       out / f"dynamics_{name}.png", dpi, written)
         sec.add(Image(png, "Learning-dynamics metrics of the population's trainings after each generation; "
