@@ -235,6 +235,7 @@ def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None
                            "genome", text_columns=(6,)),
                      _hover_table(hover))
         curves = C.reward_curves(run, window)
+        assert curves is not None  # None only before a generation closes, and this run has a best body
         record["reward_curves"] = {
             g.label: {"keys": [c.key for c in g.curves], "windows": [c.window for c in g.curves],
                       "grid": g.grid.tolist(), "band": g.band.to_dict()} for g in (curves.best, curves.baseline)}
