@@ -84,9 +84,10 @@ def solve_body(airframe: Airframe, track: Track, physics: str,
         result = solve_optimal(airframe, track, physics, SEARCH_CONFIG, warm=warm)
     except HexsitlError as exc:  # a body that cannot hover, a track the solver refuses
         return None, _failure(f"{type(exc).__name__}: {exc}", "refused")
-    except RuntimeError as exc:  # CasADi's evaluation errors (a non-finite model value)
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return None, _failure(f"solver error: {first}", "error")
+    except (RuntimeError, ValueError, ArithmeticError) as exc:  # CasADi's evaluation errors (a non-finite
+        # model value), numerical failures of an extreme body: recorded as its reason, the run goes on
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return None, _failure(f"solver error: {type(exc).__name__}: {first}", "error")
     return result, _summary(result)
 
 
