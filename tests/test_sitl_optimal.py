@@ -204,6 +204,18 @@ def test_refused_at_arming_without_a_trajectory(contract):
     assert v.params.set("HX_PILOT", 2) is None and v.arm() is CommandResult.ACCEPTED
 
 
+def test_switching_to_optimal_checks_it_and_auto_never_solves(pilot):
+    v = make_vehicle(HX_PILOT=0)
+    assert v.preflight_check() is not None and v.navigator.optimal_check is None  # auto: the policy's check only
+    assert v.params.set("HX_PILOT", 3) is None
+    v.param_changed("HX_PILOT")  # as a PARAM_SET does
+    check = v.navigator.optimal_check
+    assert check is not None and check.ok and check.optimum == pilot.fitness and v.plan is None
+    take_off(v)
+    v.start_mission()
+    assert v.plan.pilots == (Pilot.OPTIMAL,) * 4
+
+
 def test_hx_pilot_range():
     store = ParamStore()
     assert store.set("HX_PILOT", 3) is None and store["HX_PILOT"] == 3
