@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from hexsitl.atomic import check_folder_target, output_folder
-from hexsitl.errors import ConfigError, SitlError
+from hexsitl.errors import ConfigError, HoverError, SitlError
 from hexsitl.evolution.config import PRESETS, EvolutionConfig, ExecutionConfig
 from hexsitl.evolution.results import export_best, summarise
 from hexsitl.evolution.runner import evolve
@@ -476,7 +476,13 @@ def _optimum(run: _Run) -> OptimumResult | None:
         return None
     body: BestBodyResult = run.result(Step.BEST_BODY)
     physics = run.evolution_config.physics
-    r = solve_optimal(body.airframe, run.track, physics, OptimalConfig())
+    final: FinalTrainingResult = run.result(Step.FINAL_TRAINING)
+    try:
+        r = solve_optimal(body.airframe, run.track, physics, OptimalConfig())
+    except HoverError as exc:  # a best body that cannot hover has no fitness flight to optimise
+        return OptimumResult(physics=str(physics), converged=False, status=str(exc), fitness=None,
+                             total_time=None, steady_lap_time=None, lap_times=(), solve_seconds=0.0,
+                             policy_gates=float(final.gates))
     times: tuple[float, ...] = ()
     if r.converged:
         # the optimal pilot's reference and gains, cached for the vehicle OPTIMAL_SITL starts (no second solve)
@@ -486,7 +492,6 @@ def _optimum(run: _Run) -> OptimumResult | None:
         t, p = run.optimal
         tracker.resync(p[0])
         times = tuple(float(t[i]) for i in range(1, len(t)) if tracker.update(p[i]) is not None)
-    final: FinalTrainingResult = run.result(Step.FINAL_TRAINING)
     return OptimumResult(physics=str(physics), converged=bool(r.converged), status=r.status, fitness=r.fitness,
                          total_time=r.total_time, steady_lap_time=r.steady_lap_time,
                          lap_times=tuple(float(x) for x in r.lap_times), solve_seconds=float(r.solve_seconds),
