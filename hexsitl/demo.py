@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from hexsitl.atomic import check_folder_target, output_folder
-from hexsitl.errors import ConfigError, HoverError, SitlError
+from hexsitl.errors import ConfigError, HexsitlError, SitlError
 from hexsitl.evolution.config import PRESETS, EvolutionConfig, ExecutionConfig
 from hexsitl.evolution.results import export_best, summarise
 from hexsitl.evolution.runner import evolve
@@ -479,7 +479,7 @@ def _optimum(run: _Run) -> OptimumResult | None:
     final: FinalTrainingResult = run.result(Step.FINAL_TRAINING)
     try:
         r = solve_optimal(body.airframe, run.track, physics, OptimalConfig())
-    except HoverError as exc:  # a best body that cannot hover has no fitness flight to optimise
+    except (HexsitlError, RuntimeError, ValueError, ArithmeticError) as exc:  # cannot hover, a numerical failure
         return OptimumResult(physics=str(physics), converged=False, status=str(exc), fitness=None,
                              total_time=None, steady_lap_time=None, lap_times=(), solve_seconds=0.0,
                              policy_gates=float(final.gates))

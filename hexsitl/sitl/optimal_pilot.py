@@ -95,6 +95,8 @@ class OptimalPilot:
             result = solve_optimal(self.airframe, self.track, self.config, OptimalConfig())
         except HexsitlError as exc:  # a body that cannot hover, a track the solver refuses
             return None, f"no optimal flight: {exc}", None
+        except (RuntimeError, ValueError, ArithmeticError) as exc:  # CasADi's evaluation errors (non-finite values)
+            return None, f"no optimal flight: solve failed ({type(exc).__name__}: {exc})", None
         return self._reference(result)
 
     def _reference(self, result: OptimalResult):
