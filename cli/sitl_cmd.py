@@ -56,8 +56,11 @@ def _speed(value: str | None) -> float | None:
               help="Who flies missions (sets HX_PILOT): auto = the policy where it was trained, the model-based "
                    "controller elsewhere; optimal = track the body's time-optimal flight through its own track "
                    "(solved at start). Default: auto (or the persisted HX_PILOT).")
+@click.option("--view", "view_port", type=click.IntRange(0, 65535), is_flag=False, flag_value=8080, default=None,
+              help="Serve a live 3-D view of the flight on 127.0.0.1:PORT (default 8080; 0: a free port); "
+                   "needs the view extra.")
 def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, force, log_dir, no_ulog, ulog_rate,
-         duration, pilot):
+         duration, pilot, view_port):
     """Run the SITL vehicle until interrupted (Ctrl-C)."""
     from hexsitl.sitl.builder import build_server
     from hexsitl.sitl.geo import Home
@@ -87,6 +90,14 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
                    err=True)
     if server.recorder is not None:
         click.echo(f"flight logs (ULog, one per arming): {server.recorder.log_dir}/", err=True)
+    view = None
+    if view_port is not None:
+        try:
+            view = _live_view(v, view_port)
+        except BaseException:
+            server.close()
+            raise
+        click.echo(f"live 3-D view: {view.url}", err=True)
     try:
         server.run(duration)
     except KeyboardInterrupt:
@@ -94,4 +105,20 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
     finally:
         signal.signal(signal.SIGTERM, previous)
         server.close()
+        if view is not None:
+            view.stop()
         click.echo("\n" + summary_text(server), err=True)
+
+
+def _live_view(vehicle, port: int):
+    """Start a live view of `vehicle` on 127.0.0.1:port and hook it to the vehicle's steps (viser loads only here)."""
+    from hexsitl.sitl.observer import fan_out
+    from hexsitl.view.live import LiveView  # lazy: viser, the view extra, is heavy and optional
+    from hexsitl.view.sitl_feed import LiveFeed
+
+    mission = vehicle.mission
+    box = None if mission is None else (mission.track.bounds_min, mission.track.bounds_max)
+    view = LiveView(vehicle.sim.airframes[0], port=port, box=box)
+    view.start()
+    vehicle.observer = fan_out(vehicle.observer, LiveFeed(vehicle, view))
+    return view

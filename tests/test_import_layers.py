@@ -1,7 +1,8 @@
 """hexsitl's import picture: every import of hexsitl's own code runs downwards, those inside functions too.
 
 Floors, bottom up: the core (models, tracks, observation, actions, errors, ...), the simulator and
-the env, the policy package, learning, the exporters, the SITL, the applications (evolution,
+the env, the policy package, learning, the exporters and the time-optimal planner (which reads a
+training folder's body and track, and which the SITL's optimal pilot flies), the SITL, the applications (evolution,
 reports, the demo, the viewer, benchmarks), the CLI. A module may import its own floor or any
 below; the test reads every file's imports with `ast` (module level, in functions and under
 TYPE_CHECKING alike), so a back-arrow hidden in a function fails here.
@@ -15,7 +16,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: floor of each part of hexsitl (installed names: models/ is hexsitl.models, ...); unlisted: the core, 0
 FLOORS = {"simulator": 1, "env": 1, "flight": 1, "metrics": 1, "policy": 2, "learning": 3, "exporters": 4,
-          "sitl": 5, "evolution": 6, "reports": 6, "view": 6, "optimal": 6, "demo": 6, "bench": 6,
+          "sitl": 5, "evolution": 6, "reports": 6, "view": 6, "optimal": 4, "demo": 6, "bench": 6,
           "ulog_flight": 5, "cli": 7, "__main__": 8}  # ulog_flight: beside the SITL (its recorder writes with it)
 SOURCES = ("hexsitl", "models", "tracks", "exporters", "cli")
 
