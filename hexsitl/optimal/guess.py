@@ -53,19 +53,21 @@ def path_length(points: np.ndarray) -> float:
 
 
 def straight_line(paths: list[np.ndarray], x0: np.ndarray, v_hover: np.ndarray, intervals: tuple[int, ...],
-                  speed: float, max_interval: float):
+                  speed: float, max_interval):
     """(X (nx, M + 1), V (n, M), H (S,)) of the slow straight-line guess along `paths` (segment_paths).
 
     x0: start state (its attitude and rotor speeds are kept at every node); max_interval: (s) the
-    longest interval (a segment is flown faster than `speed` where it would need longer ones).
+    longest interval, one for all or (S,) per segment (a segment is flown faster than `speed`
+    where it would need longer ones).
     """
     M = int(sum(intervals))
+    max_interval = np.broadcast_to(np.asarray(max_interval, dtype=float), (len(paths),))
     X = np.tile(np.asarray(x0, float)[:, None], (1, M + 1))
     H = np.empty(len(paths))
     node = 0
     for k, pts in enumerate(paths):
         N = intervals[k]
-        seconds = min(max(path_length(pts) / speed, MIN_SEGMENT_TIME), N * max_interval)
+        seconds = min(max(path_length(pts) / speed, MIN_SEGMENT_TIME), N * float(max_interval[k]))
         H[k] = seconds / N
         X[0:3, node:node + N + 1] = _path(pts, np.linspace(0.0, 1.0, N + 1)).T
         X[3:6, node:node + N + 1] = np.gradient(X[0:3, node:node + N + 1], H[k], axis=1)
@@ -98,3 +100,4 @@ def resample(X, V, H, intervals_from: tuple[int, ...], intervals_to: tuple[int, 
         start += a
     counts_from, counts_to = np.asarray(intervals_from, float), np.asarray(intervals_to, float)
     return np.concatenate(out_X, axis=1), np.concatenate(out_V, axis=1), H * counts_from / counts_to
+

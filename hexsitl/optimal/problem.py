@@ -129,17 +129,18 @@ class FreeTimeProblem:
         nlp = {"x": w, "p": par, "f": f, "g": ca.vertcat(*g)}
         self.solver = ca.nlpsol("hexsitl_optimal_free", "ipopt", nlp, ipopt_options(config))
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self._lo, self._hi = self._track_bounds()
+        self._lo, self._hi = self._track_bounds(config.gate_margin)
         self.build_seconds = time.perf_counter() - start
 
-    def _track_bounds(self):
-        """(lo, hi) of the scaled decision vector without the start state and the interval lengths."""
+    def _track_bounds(self, gate_margin: float):
+        """(lo, hi) of the scaled decision vector without the start state and the interval lengths,
+        each crossing `gate_margin` (m) inside its opening."""
         nm, cfg, track = self.nodes, self.config, self.track
         t_lo, t_hi = fitness_env(self.physics).bounds(track)
         s_lo, s_hi = state_bounds(self.physics.physics, self.n, t_lo, t_hi, cfg.max_tilt, cfg.max_rate)
         X_lo = np.tile(s_lo[:, None], (1, nm.M + 1))
         X_hi = np.tile(s_hi[:, None], (1, nm.M + 1))
-        half = track.gate_sizes / 2 - cfg.gate_margin
+        half = track.gate_sizes / 2 - gate_margin
         for k, gate in enumerate(self.plan.gates):
             j = int(nm.ends[k])
             c = track.gate_positions[gate]
@@ -149,10 +150,14 @@ class FreeTimeProblem:
         V_lo, V_hi = np.zeros((self.n, nm.M)), np.ones((self.n, nm.M))
         return nm.join(X_lo, V_lo, np.zeros(nm.S)), nm.join(X_hi, V_hi, np.zeros(nm.S))
 
-    def bounds(self, x0, h_lo, h_hi) -> tuple[np.ndarray, np.ndarray]:
-        """(lbx, ubx) with the start state fixed to x0 (nx,) and segment k's interval in [h_lo[k], h_hi[k]] s."""
+    def bounds(self, x0, h_lo, h_hi, gate_margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(lbx, ubx) with the start state fixed to x0 (nx,) and segment k's interval in [h_lo[k], h_hi[k]] s;
+        `gate_margin` (m, default the config's) keeps each crossing that far inside its opening."""
         nm = self.nodes
-        lo, hi = self._lo.copy(), self._hi.copy()
+        if gate_margin is None or gate_margin == self.config.gate_margin:
+            lo, hi = self._lo.copy(), self._hi.copy()
+        else:
+            lo, hi = self._track_bounds(gate_margin)
         lo[:nm.nx] = hi[:nm.nx] = np.asarray(x0, dtype=float) / self.xs
         lo[-nm.S:] = np.broadcast_to(h_lo, (nm.S,)) / INTERVAL
         hi[-nm.S:] = np.broadcast_to(h_hi, (nm.S,)) / INTERVAL

@@ -7,8 +7,12 @@
    bound, a slow stationary point that realistic physics' long intervals admit (the fastest
    acceptable of these solves is kept);
 3. (config.grid) the flight moved onto the simulator's dt grid, each gate crossing rounded up
-   to a whole step, and re-solved with the simulator's own discrete step (retried with 2 % and
-   5 % more time when the rounding leaves it infeasible).
+   to a whole step, and re-solved with the simulator's own discrete step. When the rounding
+   leaves it infeasible (or it does not converge within GRID_TRY_ITER iterations), with 2 % more
+   time; then stage 2 is
+   re-solved from its own solution with each crossing RECOVERY_MARGIN further inside its
+   opening (room for the step past the plane that the grid flies) and the grid stage retried
+   from that; then with 5 % more time (the last try with IPOPT's full limits).
 Each stage is bounded by IPOPT's iteration and CPU-time limits. A flight is converged when its
 final stage ends in Solve_Succeeded and the stages before it at least at IPOPT's acceptable
 level; otherwise the result says which stage failed, with IPOPT's
@@ -17,6 +21,7 @@ status, and carries no fitness.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -47,15 +52,41 @@ MIN_INTERVAL = 1e-3
 TIME_WEIGHT = 100.0
 #: how often stage 2 is resumed with a halved interval bound when it ends on that bound
 SLOW_RETRIES = 2
-#: extra time of the grid stage's retries
-GRID_SLACK = (0.0, 0.02, 0.05)
+#: IPOPT iterations of a grid-stage try that a retry follows (a feasible rounding converged in at most
+#: 56 iterations over 32 benchmark solves; an infeasible one took 137-744 to be detected)
+GRID_TRY_ITER = 100
+#: extra time of the grid stage's first tries (2 % more converged in 17-46 iterations wherever the
+#: rounding left the grid infeasible on circle, figure8 and shuttlerun)
+GRID_SLACK = (0.0, 0.02)
+#: (m) extra gate margin of the recovery's stage-2 re-solve
+RECOVERY_MARGIN = 0.25
+#: extra time of the grid stage's last try
+GRID_LAST_SLACK = 0.05
+#: paper physics: the most intervals of one segment (a long straight, such as slalom's 80 m back to
+#: its first gate, otherwise gets hundreds, sized for the slow first stage rather than the flight)
+LONG_SEGMENT_INTERVALS = 40
+#: paper physics: (s) the longest interval of such a capped segment (Euler on the rigid body, no motor
+#: lag: the slow first stage flies it accurately enough; the free-time stage shortens it as it speeds up)
+LONG_SEGMENT_MAX_INTERVAL = 0.2
 
 
-def intervals_for(paths, config: OptimalConfig) -> tuple[int, ...]:
+def intervals_for(paths, config: OptimalConfig, physics: Physics | None = None) -> tuple[int, ...]:
     """Intervals per segment: nodes_per_gate, or as many as flying the guess's path at
-    GUESS_MAX_SPEED with the longest intervals needs, if more."""
+    GUESS_MAX_SPEED with the longest intervals needs, if more; in paper physics at most
+    LONG_SEGMENT_INTERVALS (and never fewer than nodes_per_gate)."""
     longest = GUESS_MAX_SPEED * config.substeps * config.max_substep
-    return tuple(max(config.nodes_per_gate, math.ceil(path_length(p) / longest)) for p in paths)
+    counts = [max(config.nodes_per_gate, math.ceil(path_length(p) / longest)) for p in paths]
+    if physics is Physics.PAPER:
+        counts = [max(config.nodes_per_gate, min(c, LONG_SEGMENT_INTERVALS)) for c in counts]
+    return tuple(counts)
+
+
+def interval_limits(paths, intervals: tuple[int, ...], config: OptimalConfig) -> np.ndarray:
+    """(S,) s: the longest interval of each segment: substeps * max_substep, or on a segment that
+    intervals_for capped, what flying it at GUESS_MAX_SPEED needs (at most LONG_SEGMENT_MAX_INTERVAL)."""
+    h_max = config.substeps * config.max_substep
+    need = np.array([path_length(p) / (GUESS_MAX_SPEED * n) for p, n in zip(paths, intervals)])
+    return np.where(need > h_max, np.minimum(need, LONG_SEGMENT_MAX_INTERVAL), h_max)
 
 
 def _run(solver, name, **kw) -> tuple[Stage, np.ndarray]:
@@ -82,8 +113,8 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     p_body = param_vector(airframe, physics)
     lo, hi = fitness_env(physics).bounds(track)
     paths = segment_paths(track, plan, x0[0:3], lo + GUESS_MARGIN, hi - GUESS_MARGIN)
-    intervals = intervals_for(paths, config)
-    h_max = config.substeps * config.max_substep
+    intervals = intervals_for(paths, config, physics.physics)
+    h_max = interval_limits(paths, intervals, config)
     build_start = time.perf_counter()
     prob = free_time_problem(track, physics, n, wmax, plan, intervals, config)
     build = time.perf_counter() - build_start
@@ -93,21 +124,21 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     stages: list[Stage] = []
     common = {"lbg": prob.lbg, "ubg": prob.ubg}
 
-    def minimum_time(w0):
+    def minimum_time(w0, margin=None, label="minimum time"):
         """Stage 2; a solve that ends with a segment at the interval's upper bound (a slow stationary
         point that long intervals admit, seen in realistic physics) is resumed with the bound halved."""
         h_hi, best = h_max, None
-        for _ in range(1 + SLOW_RETRIES):
-            lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_hi)
+        for retry in range(1 + SLOW_RETRIES):
+            lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_hi, margin)
             par = prob.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
-            name = "minimum time" if h_hi == h_max else f"minimum time (intervals <= {h_hi:.3g} s)"
+            name = label if retry == 0 else f"{label} (intervals <= {0.5 ** retry:g} x)"
             stage, w = _run(prob.solver, name, x0=w0, p=par, lbx=lbx, ubx=ubx, **common)
             stages.append(stage)
             if not stage.acceptable:
                 break
             if best is None or _time(w) < _time(best[1]) * (1 - 1e-6):
                 best = (stage, w)
-            if prob.scale_out(w)[2].max() < h_hi * (1 - 1e-3):
+            if np.all(prob.scale_out(w)[2] < h_hi * (1 - 1e-3)):
                 break
             w0, h_hi = w, h_hi / 2
         return best if best is not None else (stage, w)
@@ -132,21 +163,37 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
         return _failed(base, stages, build, stage)
     Xf, Vf, Hf = prob.scale_out(w)
     warm_data = (Xf, Vf, Hf, intervals)
-    seg_times = seg_counts * Hf
     if not config.grid:
         return _free_result(base, stages, build, plan, physics, n, Xf, Vf, Hf, intervals, warm_data)
-    for slack in GRID_SLACK:
-        steps = crossing_steps(seg_times, physics.dt, slack)
-        grid = GridProblem(track, physics, n, wmax, plan, steps, config)
-        build += grid.build_seconds
+    grid_config = dataclasses.replace(config, max_iter=min(config.max_iter, GRID_TRY_ITER))
+
+    def on_grid(Xf, Vf, Hf, slack, cfg, label):
+        steps = crossing_steps(seg_counts * Hf, physics.dt, slack)
+        grid = GridProblem(track, physics, n, wmax, plan, steps, cfg)
         Xg, Vg, _ = resample(Xf, Vf, Hf, intervals, steps)
         ref = grid.scale_in(Xg, Vg)
         lbx, ubx = grid.bounds(x0)
-        stage, wg = _run(grid.solver, f"simulator grid (+{100 * slack:.0f} % time)", x0=ref,
+        stage, wg = _run(grid.solver, f"simulator grid (+{100 * slack:.0f} % time{label})", x0=ref,
                          p=np.concatenate([p_body, ref]), lbx=lbx, ubx=ubx, lbg=grid.lbg, ubg=grid.ubg)
         stages.append(stage)
+        return stage, grid, wg
+
+    for slack in GRID_SLACK:
+        stage, grid, wg = on_grid(Xf, Vf, Hf, slack, grid_config, "")
+        build += grid.build_seconds
         if stage.succeeded:
             break
+    if not stage.succeeded:
+        margin = config.gate_margin + RECOVERY_MARGIN
+        m_stage, wm = minimum_time(w, margin, f"minimum time (gate margin {margin:g} m)")
+        if m_stage.acceptable:
+            Xf, Vf, Hf = prob.scale_out(wm)
+            warm_data = (Xf, Vf, Hf, intervals)
+            stage, grid, wg = on_grid(Xf, Vf, Hf, 0.0, grid_config, f", gate margin {margin:g} m")
+            build += grid.build_seconds
+    if not stage.succeeded:
+        stage, grid, wg = on_grid(Xf, Vf, Hf, GRID_LAST_SLACK, config, "")
+        build += grid.build_seconds
     if not stage.succeeded:
         return _failed(base, stages, build, stage)
     Xs, Vs = grid.scale_out(wg)
