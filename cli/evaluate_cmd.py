@@ -1,7 +1,10 @@
 """`hexsitl evaluate`: the paper's fitness of a trained policy (folder or ONNX file).
 
 The flight is flown once: the --png figure and the --html 3-D replay are drawn from the flight
-the evaluation returns. viser (the view extra) loads only with --html.
+the evaluation returns. viser (the view extra) loads only with --html. Beside the gates it shows
+the body's optimal fitness on the flown track (`hexsitl.optimal`, the gates of its time-optimal
+flight in the same 12 s) and the policy's share of it, solved once and cached in
+optimal_cache.sqlite beside the policy (`hexsitl.reports.optimum`); --no-optimum skips it.
 """
 
 from __future__ import annotations
@@ -26,8 +29,10 @@ HTML = (".html",)
               help="Write the flight's 3-D replay (a self-contained page, see `hexsitl view`) to this new "
                    ".html file (needs the view extra).")
 @force_option("the --png and --html files")
+@click.option("--no-optimum", is_flag=True,
+              help="Skip the body's optimal fitness (solved once per body and track, then cached beside the policy).")
 @click.option("--json", "as_json", is_flag=True)
-def evaluate(policy, track, model, crash_means_zero, png, html, force, as_json):
+def evaluate(policy, track, model, crash_means_zero, png, html, force, no_optimum, as_json):
     """Fly POLICY (a training folder or policy.onnx) for 12 s from the start and count gates."""
     from hexsitl.learning import evaluate as run_eval
 
@@ -54,13 +59,38 @@ def evaluate(policy, track, model, crash_means_zero, png, html, force, as_json):
         with output_file(html, force=force, suffixes=HTML) as tmp:
             write_evaluation_replay(result, tmp)
         data["html"] = html
+    if not no_optimum and result.flight is not None:
+        data["optimum"] = _optimum(policy, result)
     emit(data, as_json, _say)
+
+
+def _optimum(policy, result) -> dict:
+    """The flown body's optimal fitness on the flown track and the policy's gates as a share of it."""
+    from pathlib import Path
+
+    from hexsitl.reports.optimum import OptimumCache, OptimumMode, body_optimum
+
+    flight = result.flight
+    folder = Path(policy) if Path(policy).is_dir() else Path(policy).parent
+    body = flight.airframe
+    opt = body_optimum(body.genome, body.propeller.name, flight.track.to_toml(), flight.physics,
+                       OptimumCache(folder), OptimumMode.SOLVE, body.name)
+    ratio = opt.ratio(result.gates)
+    return {**opt.to_dict(), "physics": flight.physics, "ratio": None if ratio != ratio else round(ratio, 4)}
 
 
 def _say(d: dict) -> None:
     click.echo(f"gates {d['gates']}  lap time {d['lap_time'] if d['lap_time'] is None else round(d['lap_time'], 2)} s"
                f"  max reward {d['max_reward'] if d['max_reward'] is None else round(d['max_reward'], 2)}  "
                f"crashed {d['crashed']} ({d['crash']})")
+    o = d.get("optimum")
+    if o is not None:
+        if o["fitness"] is None:
+            click.echo(f"optimum: none ({o['reason']})")
+        else:
+            share = "" if o["ratio"] is None else f" = {100 * o['ratio']:.0f} %"
+            click.echo(f"{d['gates']} gates{share} of this body's optimum ({o['fitness']}, {o['physics']} physics, "
+                       f"{o['source']})")
     for key, what in (("png", "trajectory"), ("html", "3-D replay")):
         if key in d:
             click.echo(f"{what} -> {d[key]}")

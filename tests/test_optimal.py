@@ -110,11 +110,17 @@ def test_config_refuses_nonsense():
             OptimalConfig(**bad)
 
 
-def test_cli_out_folder_format(tmp_path):
+def test_cli_out_folder_format(tmp_path, paper_circle):
+    from click.testing import CliRunner
+
+    from hexsitl.cli.optimal_cmd import optimal
+
     out = tmp_path / "opt"
-    code, stdout, stderr = run_cli(["optimal", "hexacopter", "--track", "circle", "--out", str(out), "--json"])
-    assert code == 0, stderr
-    data = json.loads(stdout)
+    # in-process (the NLP built for paper_circle is reused); the refusal below runs as installed
+    done = CliRunner().invoke(optimal, ["hexacopter", "--track", "circle", "--out", str(out), "--json"])
+    assert done.exit_code == 0, done.output
+    data = json.loads(done.stdout)
+    assert data["fitness"] == paper_circle.fitness
     summary = json.loads((out / "optimal.json").read_text())
     for key in ("fitness", "total_time", "lap_times", "steady_lap_time", "peak_speed", "peak_acceleration",
                 "peak_tilt_deg", "status", "solve_seconds", "build_seconds", "converged"):
@@ -177,3 +183,32 @@ def test_the_tracker_flies_the_optimum_in_the_env(paper_circle, hexacopter, circ
     for 12 s: at least 95 % of the optimal fitness's gates by the env's own count."""
     gates, end = track_flight(paper_circle, hexacopter, circle, PAPER)
     assert gates >= 0.95 * paper_circle.fitness and end == "timeout"
+
+
+def test_evaluate_shows_the_policy_beside_its_bodys_optimum(tmp_path, paper_circle, hexacopter, circle):
+    """`hexsitl evaluate` reports the body's optimal fitness (solved once, then read from the cache
+    beside the policy) and the policy's gates as a share of it; --no-optimum leaves it out."""
+    import shutil
+
+    from click.testing import CliRunner
+
+    from hexsitl.cli.evaluate_cmd import evaluate
+    from hexsitl.policy.onnx import OnnxPolicy
+
+    policy = tmp_path / "policy.onnx"
+    shutil.copy("tests/fixtures/sitl_policy_paper.onnx", policy)
+    pol = OnnxPolicy(policy)
+    assert pol.airframe == hexacopter and pol.track.name == circle.name and pol.physics_config.physics.value == "paper"
+    runner = CliRunner()
+    first = runner.invoke(evaluate, [str(policy), "--json"])
+    assert first.exit_code == 0, first.output
+    data = json.loads(first.stdout)
+    opt = data["optimum"]
+    assert opt["fitness"] == paper_circle.fitness and opt["source"] == "solved" and opt["converged"]
+    assert opt["ratio"] == pytest.approx(data["gates"] / paper_circle.fitness, abs=1e-4)
+    assert data["gates"] <= opt["fitness"]  # no policy above its optimum
+    again = runner.invoke(evaluate, [str(policy)])
+    assert again.exit_code == 0, again.output
+    assert f"of this body's optimum ({paper_circle.fitness}, paper physics, cache)" in again.output
+    skipped = runner.invoke(evaluate, [str(policy), "--json", "--no-optimum"])
+    assert skipped.exit_code == 0 and "optimum" not in json.loads(skipped.stdout)
