@@ -1,7 +1,7 @@
 """Solve rate and time of the time-optimal flight over bodies and tracks, plus its checks (resumable).
 
     python benchmarks/bench_optimal.py [--bodies N] [--tracks circle,slalom,shuttlerun,figure8]
-        [--physics paper] [--seed 0] [--out build/bench_optimal.jsonl] [--refine] [--thrust]
+        [--physics paper] [--seed 0] [--out build/bench_optimal.jsonl] [--refine] [--thrust] [--interleave]
 
 Bodies: N hover-feasible random genomes (6 arms, fixed seed) and N mutants of the hexacopter
 (1-3 gene mutations by the evolution's operator), each on every track, one core per solve. Each
@@ -116,6 +116,8 @@ def main(argv=None):
     ap.add_argument("--refine", action="store_true")
     ap.add_argument("--thrust", action="store_true")
     ap.add_argument("--no-sim", action="store_true", help="skip `hexsitl bench sim`")
+    ap.add_argument("--interleave", action="store_true",
+                    help="solve random-0, mutant-0, random-1, ... (a run stopped early has both kinds)")
     args = ap.parse_args(argv)
     from hexsitl.models.airframe import Airframe
     from hexsitl.optimal import OptimalConfig
@@ -125,7 +127,10 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     done = _done(out)
     tracks = [Track.load(t) for t in args.tracks.split(",")]
-    for label, body in bodies(args.bodies, args.seed):
+    todo = bodies(args.bodies, args.seed)
+    if args.interleave:
+        todo.sort(key=lambda item: (int(item[0].rsplit("-", 1)[1]), item[0]))
+    for label, body in todo:
         for track in tracks:
             if ("solve", label, track.name) in done:
                 continue
@@ -186,6 +191,16 @@ def report(done: dict, args) -> None:
               f"solve wall s median {np.median(t):.1f} p95 {np.percentile(t, 95):.1f} max {t.max():.1f}  "
               f"CPU s median {np.median(cpu):.1f} p95 {np.percentile(cpu, 95):.1f} max {cpu.max():.1f}  "
               f"build s median {np.median(b):.2f}  failures: {', '.join(fails) or 'none'}")
+    for track in sorted({r["track"] for r in solves}):
+        parts: dict[str, list[float]] = {}
+        for r in solves:
+            if r["track"] == track:
+                for st in r.get("stages") or []:
+                    kind = st["name"].split(" (")[0]
+                    parts.setdefault(kind, []).append(st["cpu_seconds"])
+        if parts:
+            print(f"{track:>10}: CPU s by stage (solves, median, total): " + "; ".join(
+                f"{k} {len(v)}, {np.median(v):.1f}, {sum(v):.0f}" for k, v in parts.items()))
     thrust = sorted((r for (k, _, _), r in done.items() if k == "thrust" and r.get("steady_lap_time")),
                     key=lambda r: r["scale"])
     if len(thrust) >= 2:
