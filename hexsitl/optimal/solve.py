@@ -8,11 +8,11 @@
    acceptable of these solves is kept);
 3. (config.grid) the flight moved onto the simulator's dt grid, each gate crossing rounded up
    to a whole step, and re-solved with the simulator's own discrete step. When the rounding
-   leaves it infeasible (or it does not converge within GRID_TRY_ITER iterations), with 2 % more
-   time; then stage 2 is
-   re-solved from its own solution with each crossing RECOVERY_MARGIN further inside its
-   opening (room for the step past the plane that the grid flies) and the grid stage retried
-   from that; then with 5 % more time (the last try with IPOPT's full limits).
+   leaves it infeasible (or it does not converge within GRID_TRY_ITER iterations): with 2 % and
+   5 % more time; then stage 2 is re-solved from its own solution with each crossing
+   RECOVERY_MARGIN further inside its opening (room for the step past the plane that the grid
+   flies; it costs time: 19 % on a slalom body) and the grid stage retried from that, at +0 %
+   and then +5 % time (the last try with IPOPT's full limits).
 Each stage is bounded by IPOPT's iteration and CPU-time limits. A flight is converged when its
 final stage ends in Solve_Succeeded and the stages before it at least at IPOPT's acceptable
 level; otherwise the result says which stage failed, with IPOPT's
@@ -56,8 +56,8 @@ SLOW_RETRIES = 2
 #: 56 iterations over 32 benchmark solves; an infeasible one took 137-744 to be detected)
 GRID_TRY_ITER = 100
 #: extra time of the grid stage's first tries (2 % more converged in 17-46 iterations wherever the
-#: rounding left the grid infeasible on circle, figure8 and shuttlerun)
-GRID_SLACK = (0.0, 0.02)
+#: rounding left the grid infeasible on circle, figure8 and shuttlerun; 5 % in 46 on a slalom body)
+GRID_SLACK = (0.0, 0.02, 0.05)
 #: (m) extra gate margin of the recovery's stage-2 re-solve
 RECOVERY_MARGIN = 0.25
 #: extra time of the grid stage's last try
@@ -191,9 +191,9 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
             warm_data = (Xf, Vf, Hf, intervals)
             stage, grid, wg = on_grid(Xf, Vf, Hf, 0.0, grid_config, f", gate margin {margin:g} m")
             build += grid.build_seconds
-    if not stage.succeeded:
-        stage, grid, wg = on_grid(Xf, Vf, Hf, GRID_LAST_SLACK, config, "")
-        build += grid.build_seconds
+            if not stage.succeeded:
+                stage, grid, wg = on_grid(Xf, Vf, Hf, GRID_LAST_SLACK, config, f", gate margin {margin:g} m")
+                build += grid.build_seconds
     if not stage.succeeded:
         return _failed(base, stages, build, stage)
     Xs, Vs = grid.scale_out(wg)
