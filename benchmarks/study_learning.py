@@ -43,6 +43,7 @@ def suggest(trial, rollout: int) -> dict:
     minibatches = trial.suggest_categorical("minibatches", [2, 4, 8])
     speed = trial.suggest_float("gate_speed", 0.0, 4.0)
     xy = trial.suggest_categorical("bounds_xy", [0.0, 0.5, 1.0, 2.0])
+    z = trial.suggest_categorical("bounds_z", [0.0, 0.5, 4.5])
     return {
         "learning_rate": lr,
         "final_learning_rate": lr * trial.suggest_float("lr_decay", 0.03, 1.0, log=True),
@@ -53,12 +54,12 @@ def suggest(trial, rollout: int) -> dict:
         "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
         "ent_coef": trial.suggest_categorical("ent_coef", [0.0, 1e-4, 1e-3, 1e-2]),
         "net_arch": [width] * depth,
-        "log_std_init": trial.suggest_categorical("log_std_init", [-1.0, -0.5, 0.0]),
+        "log_std_init": trial.suggest_categorical("log_std_init", [-2.0, -1.5, -1.0, -0.5, 0.0]),
         "hover_bias": trial.suggest_categorical("hover_bias", [False, True]),
         "rest_start": trial.suggest_float("rest_start", 0.0, 0.5),
         "random_gate": trial.suggest_float("random_gate", 0.5, 1.0),
         "gate_speed": [0.0, speed],
-        "bounds_margin": [xy, xy, 4.5],
+        "bounds_margin": [xy, xy, z],
         "episode_steps": trial.suggest_categorical("episode_steps", [400, 800, 1200]),
         "gate_bonus": trial.suggest_float("gate_bonus", 0.0, 2.0),
         "start_attitude": [math.pi / 9, math.pi / 9,
