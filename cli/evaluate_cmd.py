@@ -75,6 +75,7 @@ def _optimum(policy, result) -> dict:
     body = flight.airframe
     opt = body_optimum(body.genome, body.propeller.name, flight.track.to_toml(), flight.physics,
                        OptimumCache(folder), OptimumMode.SOLVE, body.name)
+    assert opt is not None  # mode solve always answers
     ratio = opt.ratio(result.gates)
     return {**opt.to_dict(), "physics": flight.physics, "ratio": None if ratio != ratio else round(ratio, 4)}
 
