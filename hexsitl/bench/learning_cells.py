@@ -14,6 +14,7 @@ benchmarks/study_learning.py (the optuna study); the records are plain JSON-read
 
 from __future__ import annotations
 
+import hashlib
 import json
 import statistics
 import time
@@ -22,6 +23,7 @@ from pathlib import Path
 
 from hexsitl.learning import TrainConfig, train
 from hexsitl.learning import artifacts as art
+from hexsitl.learning.recipes import RUN_FIELDS
 from hexsitl.models.dynamics import PhysicsConfig
 
 #: the gates in the 12 s fitness flight each track's target asks of every seed at 16 M steps
@@ -51,13 +53,20 @@ class Cell:
 
     @property
     def key(self) -> str:
-        """Identity of the cell in a results file."""
+        """Identity of the cell in a results file: its label, track, body, seed, budget and a digest
+        of every training setting (so a recipe that changed is not mistaken for its old self)."""
         return f"{self.label}|{self.physics}|{self.track}|{self.body}|seed={self.seed}|steps={self.steps}" \
-               f"|every={self.eval_every}"
+               f"|every={self.eval_every}|settings={settings_digest(self.config())}"
 
     def config(self, threads: int | str = 1) -> TrainConfig:
         return TrainConfig(recipe=self.recipe, steps=self.steps, seed=self.seed, physics=self.physics,
                            threads=threads, **{**dict(self.overrides), "keep_best_every": self.eval_every})
+
+
+def settings_digest(config: TrainConfig) -> str:
+    """A short digest of a config's training settings (every field but the run's own)."""
+    settings = {k: v for k, v in config.to_dict().items() if k not in RUN_FIELDS}
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
 
 
 def freeze(overrides: dict) -> tuple:
@@ -90,6 +99,7 @@ def run_cell(cell: Cell, out_dir, threads: int | str = 1, progress=None) -> dict
             "seconds": round(res.seconds, 1), "wall_seconds": round(time.time() - t0, 1),
             "threads": res.threads, "checkpoints": summary["checkpoints"], "kept": res.kept,
             "train_gates_per_12s": round(rate, 2), "train_episode_s": round(length, 2),
+            "settings": {k: v for k, v in config.to_dict().items() if k not in RUN_FIELDS},
             "date": time.strftime("%Y-%m-%d", time.gmtime())}
 
 

@@ -66,13 +66,17 @@ PAPER = _recipe("paper", "the paper's network, reward and training starts, hexsi
 })
 
 #: the candidate improvements (docs/learning.md, "Recipes", lists each difference and why)
-RACE = _recipe("race", "candidate: trained fitness starts at rest, evaluation-sized bounds, keep-best", {
+RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts, the fitness box, keep-best", {
     **PAPER.settings,
     # a quarter of the episodes start where the fitness flight starts, exactly (at rest, level)
     "rest_start": 0.25,
-    # the fitness flight's own bounds in x and y: a policy that overshoots them in training
-    # crashes in the fitness flight (shuttlerun's turn-arounds, docs/lab/learning-runs.md)
-    "bounds_margin": (0.0, 0.0, 4.5),
+    # the fitness flight's own box: in a wider one (the paper recipe's, down to the ground) the
+    # turn-arounds learn to dip under the fitness box's floor (docs/lab/learning-runs.md)
+    "bounds_margin": (0.0, 0.0, 0.0),
+    # the fresh policy's mean action hovers, and its action noise starts at 0.37 instead of 1:
+    # training episodes then survive (7-12 s instead of 1 s at 4 M steps on shuttlerun and slalom)
+    "hover_bias": True,
+    "log_std_init": -1.0,
     "keep_best_every": 1_000_000,
 })
 
