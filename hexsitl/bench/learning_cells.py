@@ -24,7 +24,7 @@ from pathlib import Path
 from hexsitl.learning import TrainConfig, train
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.recipes import RUN_FIELDS
-from hexsitl.models.dynamics import PhysicsConfig
+from hexsitl.models.dynamics import Physics, PhysicsConfig
 
 #: the gates in the 12 s fitness flight each track's target asks of every seed at 16 M steps
 TARGETS = {"circle": 54, "figure8": 45, "slalom": 40, "shuttlerun": 10}
@@ -92,7 +92,7 @@ def run_cell(cell: Cell, out_dir, threads: int | str = 1, progress=None) -> dict
     t0 = time.time()
     res = train(cell.body, cell.track, config, out_dir, force=True, progress=progress)
     summary = json.loads((Path(out_dir) / art.SUMMARY).read_text())
-    rate, length = training_rate(out_dir, dt=PhysicsConfig(config.physics).dt)
+    rate, length = training_rate(out_dir, dt=PhysicsConfig(Physics.parse(config.physics)).dt)
     return {"key": cell.key, "label": cell.label, "recipe": cell.recipe, "overrides": dict(cell.overrides),
             "track": cell.track, "body": cell.body, "seed": cell.seed, "physics": cell.physics,
             "steps": res.steps, "eval_every": cell.eval_every, "rollout": config.n_envs * config.n_steps,
