@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 from env_backends import BACKENDS
 
-from hexsitl.bench.learning_cells import Cell, gates_at, run_cell, score, table, worst_over_median
+from hexsitl.bench.learning_cells import Cell, gates_at, run_cell, score, settings_digest, table, worst_over_median
 from hexsitl.cli.main import cli
 from hexsitl.env.config import EnvConfig, StartConfig
 from hexsitl.env.extras import Extras, ExtrasCore, wrap
@@ -192,6 +192,16 @@ def test_a_grid_cell_records_keep_best_gates_per_budget(tmp_path):
     assert worst_over_median([30, 40, 50]) == 0.75 and worst_over_median([0, 0]) is None
     text = table([rec], (2048, 4096))
     assert "| paper+batch_size=256" in text and "worst (worst/median)" in text
+
+
+def test_cell_keys_follow_the_settings_not_the_recipes_name():
+    race = TrainConfig(recipe="race", seed=1, threads=2)
+    spelled_out = TrainConfig(**dict(RECIPES["race"].settings), seed=7, physics="paper")  # paper + every race value
+    assert spelled_out.recipe == "paper" and settings_digest(spelled_out) == settings_digest(race)
+    assert settings_digest(race) != settings_digest(race.replace(gamma=0.99))
+    a, b = Cell("race", "slalom", 0), Cell("paper", "slalom", 0, overrides=tuple(sorted(
+        (k, v) for k, v in RECIPES["race"].settings.items() if v != RECIPES["paper"][k])))
+    assert a.key.split("settings=")[1] == b.key.split("settings=")[1] and a.key != b.key
 
 
 def test_study_objective_runs_and_resumes_from_its_database(tmp_path):
