@@ -264,20 +264,16 @@ def continuous_dynamics(physics, n_rotors: int) -> ca.Function:
                        ["x", "u", "p"], ["xdot"])
 
 
-@cache
-def discrete_step(config: PhysicsConfig, n_rotors: int) -> ca.Function:
-    """F(x, u, p) -> x_next advancing one control step dt (substeps inside), for n rotors.
+def integrate(f: ca.Function, x, u, p, h, substeps: int, integrator: Integrator):
+    """The state after `substeps` integrator steps of length h of xdot = f(x, u, p), u held (symbolic).
 
-    paper: explicit Euler. realistic: RK4, quaternion renormalised after each substep.
-    The command u is held constant over the step and clipped to [0, 1].
+    EULER: explicit Euler. RK4: classic Runge-Kutta, the quaternion x[6:10] renormalised after each
+    substep. The simulator's step (`discrete_step`) and the time-optimal planner's free-length
+    interval (hexsitl.optimal.step) are both this, so they integrate alike.
     """
-    physics = config.physics
-    f = continuous_dynamics(physics, n_rotors)
-    x, u, p = _symbols(physics, n_rotors)
-    h = config.dt / config.substeps
     xk = x
-    for _ in range(int(config.substeps)):
-        if config.integrator is Integrator.EULER:
+    for _ in range(int(substeps)):
+        if integrator is Integrator.EULER:
             xk = xk + h * f(xk, u, p)
         else:
             k1 = f(xk, u, p)
@@ -287,6 +283,20 @@ def discrete_step(config: PhysicsConfig, n_rotors: int) -> ca.Function:
             xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             q = xk[6:10]
             xk = ca.vertcat(xk[0:6], q / ca.sqrt(ca.sumsqr(q)), xk[10:])
+    return xk
+
+
+@cache
+def discrete_step(config: PhysicsConfig, n_rotors: int) -> ca.Function:
+    """F(x, u, p) -> x_next advancing one control step dt (substeps inside), for n rotors.
+
+    paper: explicit Euler. realistic: RK4, quaternion renormalised after each substep.
+    The command u is held constant over the step and clipped to [0, 1].
+    """
+    physics = config.physics
+    x, u, p = _symbols(physics, n_rotors)
+    xk = integrate(continuous_dynamics(physics, n_rotors), x, u, p, config.dt / config.substeps,
+                   int(config.substeps), config.integrator)
     name = f"hexsitl_{physics.value}_step{n_rotors}"
     return ca.Function(name, [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
 

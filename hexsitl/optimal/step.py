@@ -17,12 +17,12 @@ import casadi as ca
 import numpy as np
 
 from hexsitl.models.dynamics import (
-    Integrator,
     ParamLayout,
     Physics,
     PhysicsConfig,
     continuous_dynamics,
     discrete_step,
+    integrate,
     state_size,
 )
 
@@ -51,20 +51,7 @@ def interval_step(physics, n_rotors: int, substeps: int) -> ca.Function:
     v = ca.SX.sym("v", n_rotors)
     p = ca.SX.sym("p", ParamLayout(n_rotors).size)
     h_total = ca.SX.sym("h")
-    u = to_command(physics, v)
-    h = h_total / substeps
-    xk = x
-    for _ in range(int(substeps)):
-        if integrator is Integrator.EULER:
-            xk = xk + h * f(xk, u, p)
-        else:
-            k1 = f(xk, u, p)
-            k2 = f(xk + h / 2 * k1, u, p)
-            k3 = f(xk + h / 2 * k2, u, p)
-            k4 = f(xk + h * k3, u, p)
-            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            q = xk[6:10]
-            xk = ca.vertcat(xk[0:6], q / ca.sqrt(ca.sumsqr(q)), xk[10:])
+    xk = integrate(f, x, to_command(physics, v), p, h_total / substeps, int(substeps), integrator)
     return ca.Function(f"hexsitl_opt_{physics.value}_interval{n_rotors}_{substeps}", [x, v, p, h_total], [xk],
                        ["x", "v", "p", "h"], ["x_next"])
 
