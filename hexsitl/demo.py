@@ -45,6 +45,7 @@ from hexsitl.exporters.fmu import export_fmu
 from hexsitl.exporters.onnx_export import export_onnx
 from hexsitl.exporters.px4 import export_px4
 from hexsitl.flight import fly_setpoints
+from hexsitl.layout import EVOLUTION_ORIGIN
 from hexsitl.learning import EvalResult, TrainConfig, evaluate, train
 from hexsitl.learning.artifacts import AIRFRAME
 from hexsitl.models.airframe import Airframe
@@ -452,7 +453,7 @@ def _final_training(run: _Run) -> FinalTrainingResult:
     selected = run.out / "selected"
     best_dir = run.out / "best"
     train(run.result(Step.BEST_BODY).airframe, run.track, final, best_dir, init_from=selected)
-    (best_dir / "evolution.json").write_bytes((selected / "evolution.json").read_bytes())
+    (best_dir / EVOLUTION_ORIGIN).write_bytes((selected / EVOLUTION_ORIGIN).read_bytes())
     ev = evaluate(best_dir)
     run.final_evaluation = ev
     save_track_png(run.track, run.out / "best-flight.png", trajectory=ev.trajectory, speeds=ev.speeds, dt=ev.dt)
