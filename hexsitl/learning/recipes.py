@@ -66,7 +66,7 @@ PAPER = _recipe("paper", "the paper's network, reward and training starts, hexsi
 })
 
 #: the candidate improvements (docs/learning.md, "Recipes", lists each difference and why)
-RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts, the fitness box, keep-best", {
+RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts, the fitness box, 4x the updates, keep-best", {
     **PAPER.settings,
     # a quarter of the episodes start where the fitness flight starts, exactly (at rest, level)
     "rest_start": 0.25,
@@ -77,6 +77,10 @@ RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts
     # training episodes then survive (7-12 s instead of 1 s at 4 M steps on shuttlerun and slalom)
     "hover_bias": True,
     "log_std_init": -1.0,
+    # four times the gradient steps per rollout (10 epochs of 4096-sample minibatches instead
+    # of 5 of 8192): worst seed at 4 M steps 11 / 19 gates on shuttlerun / slalom against 2 / 4
+    "n_epochs": 10,
+    "batch_size": 4096,
     "keep_best_every": 1_000_000,
 })
 
