@@ -12,7 +12,8 @@ command skips the cells already there, so a killed grid resumes where it stopped
 progress starts again). The trained folders go to --runs (under runs/, ignored by git).
 `--set field=value` (JSON values) overrides a recipe's field, and the override is part of the
 cell's label. --table prints the Markdown table of the results file (gates per budget, then per
-group the worst seed and worst/median).
+group the worst seed and worst/median); with --table, --results may name several files,
+comma-separated (two grids run side by side each write their own file).
 """
 
 from __future__ import annotations
@@ -55,8 +56,8 @@ def main(argv=None):
     ap.add_argument("--table", action="store_true", help="print the results' table and exit")
     args = ap.parse_args(argv)
     budgets = tuple(int(b) for b in args.budgets.split(","))
-    if args.table:
-        print(table(load_results(args.results), budgets))
+    if args.table:  # --results may name several files (grids run side by side each write their own)
+        print(table([r for path in args.results.split(",") for r in load_results(path)], budgets))
         return 0
     threads = args.threads if args.threads == "auto" else int(args.threads)
     done = {r["key"] for r in load_results(args.results)}
