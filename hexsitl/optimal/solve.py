@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 
+from hexsitl.errors import ConfigError
 from hexsitl.models.airframe import Airframe
 from hexsitl.models.dynamics import Physics, PhysicsConfig, param_vector, state_names
 from hexsitl.models.hover import hover
@@ -99,16 +100,21 @@ def _run(solver, name, **kw) -> tuple[Stage, np.ndarray]:
 
 
 def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "paper",
-                  config: OptimalConfig = OptimalConfig(), warm: OptimalResult | None = None) -> OptimalResult:
+                  config: OptimalConfig = OptimalConfig(), warm: OptimalResult | None = None,
+                  start=None, start_yaw: float | None = None) -> OptimalResult:
     """The minimum-time flight of `airframe` through `track` from the fitness flight's start.
 
-    Raises HoverError for a body that cannot hover (the fitness flight starts in hover).
+    start: (3,) NED m, another start position (None: the track start): the body at rest there,
+    level as the fitness flight starts it (rotors at hover), facing `start_yaw` rad (None: the
+    track's start yaw); the fitness then counts the gates in 12 s from there.
+    Raises HoverError for a body that cannot hover (the fitness flight starts in hover), and
+    ConfigError for a start outside the track's bounds.
     """
     physics = physics if isinstance(physics, PhysicsConfig) else PhysicsConfig(Physics.parse(physics))
     hv = hover(airframe).require(airframe.name)
     n, wmax = airframe.n_rotors, airframe.propeller.omega_max
     plan = make_plan(track, config)
-    x0 = start_state(airframe, track, physics)
+    x0 = start_state(airframe, track if start is None else _started_at(track, physics, start, start_yaw), physics)
     v_hover = from_command(physics.physics, hv.u)
     p_body = param_vector(airframe, physics)
     lo, hi = fitness_env(physics).bounds(track)
@@ -200,6 +206,20 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     t = np.arange(Xs.shape[1]) * physics.dt
     return _finish(base, stages, build, plan, physics, n, track, t, Xs.T, to_command(physics.physics, Vs).T,
                    grid.nodes.ends, grid.nodes.steady_start, warm_data)
+
+
+def _started_at(track, physics: PhysicsConfig, start, yaw: float | None):
+    """`track` with its start moved to `start` (3,) NED m facing `yaw` (None: the track's), checked
+    inside the fitness flight's bounds."""
+    p = np.asarray(start, dtype=float)
+    yaw = float(track.start_yaw) if yaw is None else float(yaw)
+    lo, hi = fitness_env(physics).bounds(track)
+    if p.shape != (3,) or not np.all(np.isfinite(p)) or not math.isfinite(yaw):
+        raise ConfigError(f"start must be a finite NED position (3,) and yaw, got {start!r}, {yaw!r}")
+    if np.any(p < lo) or np.any(p > hi):
+        raise ConfigError(f"start {p.tolist()} lies outside track {track.name!r}'s bounds "
+                          f"{lo.tolist()} .. {hi.tolist()}")
+    return dataclasses.replace(track, start_position=tuple(float(v) for v in p), start_yaw=yaw)
 
 
 def _failed(base, stages, build, stage: Stage) -> OptimalResult:
