@@ -85,9 +85,12 @@ def sitl(model, policy, track, gcs, api, home, speed, signing_key, log_path, for
         click.echo(f"policy preflight check: {verdict}", err=True)
     optimal = v.navigator.optimal_check
     if optimal is not None:
-        click.echo("optimal pilot preflight check: " + (f"passed ({optimal.gates} of the optimum's {optimal.optimum} "
-                   f"gates in {optimal.flown:g} s)" if optimal.ok else f"FAILED, {optimal.reason} (arming refused)"),
-                   err=True)
+        start = v.navigator.optimal.start_position if v.navigator.optimal is not None else None
+        where = "the track start" if start is None else f"the takeoff point {list(start)}"
+        click.echo("optimal pilot preflight check: " + (
+            f"passed ({optimal.gates} of the trajectory's {optimal.trajectory} gates in {optimal.flown:g} s from "
+            f"{where}; optimal fitness {optimal.optimum})" if optimal.ok else
+            f"FAILED, {optimal.reason} (arming refused)"), err=True)
     if server.recorder is not None:
         click.echo(f"flight logs (ULog, one per arming): {server.recorder.log_dir}/", err=True)
     view = None

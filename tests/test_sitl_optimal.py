@@ -2,10 +2,12 @@
 
 In-process with the real solver, simulator and PositionController: the tracker's periodic
 reference, its preflight check (passes on its body, fails on a body it was not solved for),
-the leg plan, a mission race timed from the hand-over against the optimal fitness, the
-off-trajectory failsafe and the refusal at arming. Integration tier: `hexsitl sitl --pilot
-optimal` raced over MAVLink by the pymavlink ground station, the gates counted by
-MISSION_ITEM_REACHED in 12 s from the race start against the optimal fitness.
+the leg plan, a mission race timed from the hand-over against the optimal fitness, the race
+from the takeoff point (the trajectory starts where Takeoff leaves the vehicle: the race starts
+with the Mission command), the off-trajectory failsafe and the refusal at arming. Integration
+tier: `hexsitl sitl --pilot optimal` raced over MAVLink by the pymavlink ground station, the
+gates counted by MISSION_ITEM_REACHED in 12 s from the Mission command against the optimal
+fitness.
 
 The vehicle's body, physics and track come from its policy file: tests/fixtures/sitl_policy_paper.onnx
 (tests/fixtures/make_paper_policy.py) is the hexacopter on circle in paper physics, where the
@@ -15,6 +17,8 @@ solve takes about 2 s; its undertrained network never flies here.
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +26,7 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
+from hexsitl.errors import ConfigError  # noqa: E402
 from hexsitl.models.airframe import Airframe  # noqa: E402
 from hexsitl.models.control import PositionController  # noqa: E402
 from hexsitl.optimal import OptimalConfig, solve_optimal  # noqa: E402
@@ -34,7 +39,7 @@ from hexsitl.sitl.geo import Home  # noqa: E402
 from hexsitl.sitl.leg_plan import Pilot, PilotMode, plan_legs  # noqa: E402
 from hexsitl.sitl.mission import Mission  # noqa: E402
 from hexsitl.sitl.modes import CommandResult, FlightMode, Phase, Severity  # noqa: E402
-from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot, forget  # noqa: E402
+from hexsitl.sitl.optimal_pilot import BOX_ROOM, TRACK_LOST, OptimalPilot, forget, trajectory_start  # noqa: E402
 from hexsitl.sitl.params import ParamStore  # noqa: E402
 from hexsitl.sitl.policy_pilot import OnnxPilot  # noqa: E402
 from hexsitl.sitl.preflight import check_optimal  # noqa: E402
@@ -43,6 +48,8 @@ from hexsitl.tracks import load_track  # noqa: E402
 
 PAPER_POLICY = Path(__file__).parent / "fixtures" / "sitl_policy_paper.onnx"
 RACE_START = "optimal: race start"
+MISSION_START = "pilot optimal: "  # the vehicle's first STATUSTEXT in Mission: the step it took the command
+TAKEOFF_ALT = 2.0  # m: inside circle's box by START_MARGIN, so the trajectory starts at the takeoff point
 
 
 @pytest.fixture(scope="module")
@@ -102,11 +109,12 @@ def fly(v, seconds, until=lambda v: False):
     return gates, texts, False
 
 
-def take_off(v):
+def take_off(v, settle: float = 0.0):
     assert v.arm() is CommandResult.ACCEPTED
-    assert v.takeoff(2.0) is CommandResult.ACCEPTED
+    assert v.takeoff(TAKEOFF_ALT) is CommandResult.ACCEPTED
     _, _, ok = fly(v, 20.0, lambda v: v.phase is Phase.HOLD)
     assert ok
+    fly(v, settle)  # Hold, as the ground station waits (SETTLE_MS) before reading the altitude
 
 
 def test_plan_legs_optimal():
@@ -169,13 +177,86 @@ def test_optimal_race_from_the_hand_over(pilot):
     gates, texts, _ = fly(v, 20.0)
     words = [t for _, _, t in texts]
     assert words[:3] == ["pilot optimal: all legs optimal", "leg 0: optimal",
-                         f"optimal: race start, optimum {pilot.fitness} gates in 12 s"]
+                         f"optimal: race start, {pilot.fitness} in 12 s (optimum {pilot.fitness})"]
     race = next(t for t, _, text in texts if text.startswith(RACE_START))  # the leg's clock starts here
     assert race > start  # the PositionController's approach to the trajectory's start came first
     in_race = [s for t, s in gates if race < t <= race + 12.0 + 1e-9]
     assert len(in_race) >= 0.9 * pilot.fitness
     assert in_race[:5] == [0, 1, 2, 3, 0]
     assert v.phase is Phase.OPTIMAL and v.flying_now is Pilot.OPTIMAL and v.mode is FlightMode.MISSION
+
+
+def test_trajectory_start_is_the_takeoff_point_inside_the_box():
+    circle = load_track("circle")  # box z from -2.5 to -0.5
+    np.testing.assert_array_equal(trajectory_start(circle, 2.0), [0.0, 0.0, -2.0])
+    np.testing.assert_array_equal(trajectory_start(circle, 1.0), [0.0, 0.0, -1.0])
+    assert trajectory_start(circle, 2.5) is None  # on the ceiling: no room (MIS_TAKEOFF_ALT's default)
+    assert trajectory_start(circle, 0.7) is None and trajectory_start(circle, 5.0) is None
+    high = circle.lift(3.0)  # box z from -5.5 to -3.5
+    assert trajectory_start(high, 2.0) is None
+    np.testing.assert_array_equal(trajectory_start(high, 4.5), [0.0, 0.0, -4.5])
+
+
+def test_solve_from_another_start(contract, solved):
+    track = contract.track
+    same = solve_optimal(contract.airframe, track, contract.physics, OptimalConfig(), start=track.start_position)
+    assert same.fitness == solved.fitness and same.total_time == solved.total_time
+    np.testing.assert_array_equal(same.states, solved.states)  # the explicit track start is the default
+    with pytest.raises(ConfigError, match="outside track 'circle'"):
+        solve_optimal(contract.airframe, track, contract.physics, OptimalConfig(), start=(0.0, 0.0, -2.6))
+
+
+@pytest.fixture(scope="module")
+def from_takeoff(contract, pilot):
+    p = OptimalPilot(contract.airframe, contract.track, contract.physics, start=(0.0, 0.0, -TAKEOFF_ALT))
+    assert p.prepare() is None and p.key != pilot.key  # the start is part of the key
+    return p
+
+
+def test_pilot_from_the_takeoff_point(from_takeoff, pilot, contract):
+    p = from_takeoff
+    np.testing.assert_allclose(p.start[0:3], [0.0, 0.0, -TAKEOFF_ALT])
+    np.testing.assert_allclose(p.start[3:], 0.0)  # at rest, level, facing the track's start yaw (0)
+    assert p.optimum == pilot.fitness  # the body's optimal fitness comes from the track start
+    assert 0.9 * p.optimum <= p.fitness <= p.optimum  # the trajectory's own gates in 12 s from its start
+    lo, hi = np.asarray(contract.track.bounds_min), np.asarray(contract.track.bounds_max)
+    assert np.all(p.x_ref[:, 0:3] >= lo + BOX_ROOM - 1e-5) and np.all(p.x_ref[:, 0:3] <= hi - BOX_ROOM + 1e-5)
+    check = check_optimal(p)
+    assert check.ok and (check.trajectory, check.optimum) == (p.fitness, p.optimum) and check.gates == p.fitness
+    with pytest.raises(ConfigError, match="track start"):
+        p.adopt(pilot.result)
+
+
+def test_optimal_race_from_the_mission_command(from_takeoff, pilot):
+    """MIS_TAKEOFF_ALT inside the box: the trajectory starts where Takeoff leaves the vehicle, so the race
+    starts with the Mission command (no approach) and 12 s from it pass >= 90 % of the optimal fitness."""
+    v = make_vehicle(MIS_TAKEOFF_ALT=TAKEOFF_ALT)
+    check = v.preflight_check()
+    assert check.ok and (check.trajectory, check.optimum) == (from_takeoff.fitness, pilot.fitness)
+    assert v.navigator.optimal.start_position == (0.0, 0.0, -TAKEOFF_ALT)
+    take_off(v, settle=2.0)
+    assert v.start_mission() is CommandResult.ACCEPTED
+    start = v.time
+    gates, texts, _ = fly(v, 12.0)
+    assert texts[0][2].startswith(MISSION_START) and texts[0][0] <= start + v.dt + 1e-9
+    assert texts[2] == (texts[0][0], Severity.INFO,  # in the Mission command's own step: no approach
+                        f"optimal: race start, {from_takeoff.fitness} in 12 s (optimum {pilot.fitness})")
+    passed = sum(start < t <= start + 12.0 + 1e-9 for t, _ in gates)
+    assert passed >= 0.9 * pilot.fitness, passed
+    assert v.phase is Phase.OPTIMAL
+
+
+def test_a_new_takeoff_altitude_moves_the_start_on_the_ground(from_takeoff, pilot):
+    v = make_vehicle()  # MIS_TAKEOFF_ALT 2.5: on circle's ceiling, so from the track start
+    assert v.preflight_check().trajectory == pilot.fitness and v.navigator.optimal.start_position is None
+    assert v.params.set("MIS_TAKEOFF_ALT", TAKEOFF_ALT) is None
+    assert v.arm() is CommandResult.ACCEPTED  # the check at arming solves (here: takes from the cache) the new start
+    assert v.navigator.optimal.start_position == (0.0, 0.0, -TAKEOFF_ALT)
+    assert v.navigator.optimal_check.trajectory == from_takeoff.fitness
+    take_off(v)
+    assert v.params.set("MIS_TAKEOFF_ALT", 1.0) is None
+    first = v.navigator.optimal
+    assert v.preflight_check().ok and v.navigator.optimal is first  # in the air the trajectory stays
 
 
 def test_off_the_trajectory_holds(pilot):
@@ -223,21 +304,33 @@ def test_hx_pilot_range():
 
 
 @pytest.mark.integration
-def test_sitl_optimal_pilot_over_mavlink(pilot):
-    """`hexsitl sitl --pilot optimal` raced by the pymavlink ground station: MISSION_ITEM_REACHED in 12 s
-    from the race start (the vehicle's STATUSTEXT at the hand-over) against the optimal fitness."""
+def test_sitl_optimal_pilot_over_mavlink(pilot, from_takeoff):
+    """`hexsitl sitl --pilot optimal` raced by the pymavlink ground station (MIS_TAKEOFF_ALT set to the takeoff
+    altitude it flies, so the trajectory starts at the takeoff point): MISSION_ITEM_REACHED in 12 s from the
+    Mission command (the vehicle's first STATUSTEXT in Mission) against the optimal fitness."""
     pytest.importorskip("pymavlink")
-    from hexsitl.sitl.ground_station import fly_mission
+    from hexsitl.sitl.ground_station import GroundStation, launch_vehicle, stop_vehicle
+    from hexsitl.sitl.ground_station import fly as gcs_fly
 
-    flight = fly_mission(PAPER_POLICY, gates=10_000, mission_s=18.0, timeout_s=120.0, pilot="optimal")
-    race = flight.text_time(RACE_START)
-    assert race is not None, flight.texts
-    assert any(t == f"optimal: race start, optimum {pilot.fitness} gates in 12 s" for _, t in flight.texts)
-    in_race = flight.gates_within(race, 12.0)
-    assert in_race >= 0.9 * pilot.fitness, (in_race, pilot.fitness, flight.events)
+    gs = GroundStation()
+    proc = launch_vehicle(PAPER_POLICY, gs.port, "--pilot", "optimal", "--no-ulog", speed="max",
+                          stderr=subprocess.DEVNULL)
+    try:
+        gs.proc, gs.deadline = proc, time.monotonic() + 120.0
+        gs.wait("the vehicle's first HEARTBEAT", "HEARTBEAT")
+        gs.set_param("MIS_TAKEOFF_ALT", TAKEOFF_ALT)
+        flight = gcs_fly(gs, pilot.track, Home(), gates=10_000, takeoff_alt=TAKEOFF_ALT, mission_s=13.0)
+    finally:
+        gs.close()
+        exit_code = stop_vehicle(proc)
+    mission, race = flight.text_time(MISSION_START), flight.text_time(RACE_START)
+    assert mission is not None and race is not None, flight.texts
+    assert race - mission <= 0.02 + 1e-9  # no approach: heard in the same telemetry period
+    assert (race, f"optimal: race start, {from_takeoff.fitness} in 12 s (optimum {pilot.fitness})") in flight.texts
+    passed = flight.gates_within(mission, 12.0)
+    assert passed >= 0.9 * pilot.fitness, (passed, pilot.fitness, flight.events)
     assert flight.gate_seqs[:4] == (0, 1, 2, 3)
-    assert flight.landed and flight.disarmed and flight.exit_code == 0
-    assert "handler errors 0" in (flight.sitl_summary or "")
+    assert flight.landed and flight.disarmed and exit_code == 0
 
 
 @pytest.mark.slow

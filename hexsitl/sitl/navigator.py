@@ -5,13 +5,17 @@ tracker, the leg plan (`leg_plan.plan_legs`: who flies each leg) and the leg in 
 is flown by the pilot the plan gives it: the ONNX policy (handed over at a settled hover at its
 entry point, ENTRY_OFFSET before the gate, after the PositionController's approach), the
 PositionController (`model_leg.ModelLeg`), or the optimal pilot (`optimal_pilot.OptimalPilot`,
-HX_PILOT = 3, its own track only): the PositionController brings the body to the optimal
-trajectory's start state (its position and yaw, at rest: the same settled hand-over as a
-policy's), then the tracker flies the trajectory with its clock at 0 from that step ("optimal:
-race start" STATUSTEXT), through every gate of the mission as it loops; a body more than
-TRACK_LOST m off the reference is handed back to the commander (hold). The optimal pilot is made,
-solved and checked (`preflight.check_optimal`) on first need (`optimal_preflight`: when the
-vehicle starts in optimal mode or HX_PILOT becomes 3) and kept for the vehicle's life.
+HX_PILOT = 3, its own track only): its trajectory starts where Takeoff leaves the vehicle (the
+takeoff point, MIS_TAKEOFF_ALT above home, when it lies inside the track's bounds:
+`optimal_pilot.trajectory_start`; else the track start), so after a takeoff the body is already
+settled there and the tracker races at once; from anywhere else the PositionController brings
+the body to the trajectory's start state (its position and yaw, at rest: the same settled
+hand-over as a policy's). The tracker flies the trajectory with its clock at 0 from that step
+("optimal: race start" STATUSTEXT), through every gate of the mission as it loops; a body more
+than TRACK_LOST m off the reference is handed back to the commander (hold). The optimal pilot is
+made, solved and checked (`preflight.check_optimal`) on first need (`optimal_preflight`: when
+the vehicle starts in optimal mode or HX_PILOT becomes 3), again on the ground when
+MIS_TAKEOFF_ALT moved its start (at the next arming or Mission), and otherwise kept.
 Its phases are APPROACH, POLICY, MODEL_LEG and OPTIMAL (`PHASES`); at the mission's end, or when
 the body leaves the mission area, it hands back to the commander (end action, or hold).
 
@@ -34,7 +38,7 @@ from hexsitl.sitl.ground import inside
 from hexsitl.sitl.leg_plan import LegPlan, Pilot, PilotMode, plan_legs
 from hexsitl.sitl.model_leg import ModelLeg
 from hexsitl.sitl.modes import FlightMode, Phase, Severity
-from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot
+from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot, trajectory_start
 from hexsitl.sitl.preflight import PreflightResult, check_optimal
 
 if TYPE_CHECKING:
@@ -48,6 +52,9 @@ ENTRY_OFFSET = StartConfig().gate_offset
 ENTRY_SETTLED = 0.05
 #: s within ARRIVED of the entry point after which the policy takes over even if not that still
 ENTRY_PATIENCE = 3.0
+#: rad: the optimal pilot takes a settled body without an approach only when it also faces the
+#: trajectory's start yaw this closely
+ENTRY_YAW = 0.05
 #: who flies in each mission phase (the PositionController also flies the approach to a policy leg)
 FLYING = {Phase.POLICY: Pilot.POLICY, Phase.APPROACH: Pilot.MODEL, Phase.MODEL_LEG: Pilot.MODEL,
           Phase.OPTIMAL: Pilot.OPTIMAL}
@@ -190,16 +197,26 @@ class Navigator:
         return True
 
     # ---- the optimal pilot ----------------------------------------------------------------------
+    def optimal_start(self):
+        """(3,) NED m where the optimal trajectory starts (the takeoff point), or None (the track
+        start); None also without a track."""
+        track = self.pilot_track()
+        return None if track is None else trajectory_start(track, self.v.params["MIS_TAKEOFF_ALT"])
+
     def optimal_preflight(self) -> PreflightResult:
         """The optimal pilot's PreflightResult: made, solved and checked on the first call (the
-        body and physics the vehicle flies, the policy's own track), then kept. A new verdict
-        clears the leg plan."""
-        if self.optimal_check is None:
+        body and physics the vehicle flies, the policy's own track, from `optimal_start`), then
+        kept; made again on the ground when MIS_TAKEOFF_ALT moved the start. A new verdict clears
+        the leg plan."""
+        start = self.optimal_start()
+        moved = self.optimal is not None and self.optimal.start_position != (
+            None if start is None else tuple(float(x) for x in start))
+        if self.optimal_check is None or (moved and self.v.commander.landed):
             track = self.pilot_track()
             if track is None:
                 self.optimal_check = PreflightResult(False, "no track to fly (the policy names none)", 0.0, 0)
             else:
-                self.optimal = OptimalPilot(self.v.sim.airframes[0], track, self.v.config)
+                self.optimal = OptimalPilot(self.v.sim.airframes[0], track, self.v.config, start=start)
                 self.optimal_check = check_optimal(self.optimal)
             self.plan = None
         return self.optimal_check
@@ -209,7 +226,8 @@ class Navigator:
         assert self.optimal is not None
         self.v.phase = Phase.OPTIMAL
         self.optimal_step = 0
-        self.v.say(Severity.INFO, f"optimal: race start, optimum {self.optimal.fitness} gates in 12 s")
+        p = self.optimal  # the trajectory's gates in 12 s from its start, and the body's optimal fitness
+        self.v.say(Severity.INFO, f"optimal: race start, {p.fitness} in 12 s (optimum {p.optimum})")
 
     # ---- flying the legs ------------------------------------------------------------------------
     def activate(self) -> None:
@@ -262,7 +280,8 @@ class Navigator:
         if from_policy:
             return
         pos, entry = v.kin[0], self.entry_point()
-        if np.linalg.norm(pos - entry) <= ENTRY_SETTLED and np.linalg.norm(v.state[3:6]) < ENTRY_SETTLED:
+        if np.linalg.norm(pos - entry) <= ENTRY_SETTLED and np.linalg.norm(v.state[3:6]) < ENTRY_SETTLED \
+                and self._facing_start():
             self._hand_over()
         else:
             v.phase = Phase.APPROACH
@@ -271,6 +290,15 @@ class Navigator:
             if pilot is Pilot.OPTIMAL:  # face the trajectory's start yaw, as it starts
                 assert self.optimal is not None
                 v.yaw_sp = float(v.ctrl.body_yaw(self.optimal.start[None])[0])
+
+    def _facing_start(self) -> bool:
+        """Whether the body faces the optimal trajectory's start yaw within ENTRY_YAW (always true
+        for a policy leg, which is handed over at any yaw)."""
+        if self.flying is not Pilot.OPTIMAL or self.optimal is None:
+            return True
+        ctrl = self.v.ctrl
+        err = float(ctrl.body_yaw(self.optimal.start[None])[0]) - self.v.relative_yaw()
+        return abs((err + np.pi) % (2 * np.pi) - np.pi) < ENTRY_YAW
 
     def _hand_over(self) -> None:
         """The approach is done: the planned pilot takes the vehicle (and says so: a ground station

@@ -22,8 +22,8 @@ import numpy as np
 from hexsitl import __version__
 
 #: bump when the stored arrays change meaning
-FORMAT = 1
-FIELDS = ("x_ref", "v_ref", "K", "fitness", "steady_start", "rows")
+FORMAT = 2
+FIELDS = ("x_ref", "v_ref", "K", "fitness", "optimum", "steady_start", "rows")
 
 
 def cache_root() -> Path:
@@ -36,11 +36,11 @@ def cache_root() -> Path:
     return Path(root) / "optimal"
 
 
-def cache_key(airframe, track, config, solver_settings: dict, tracker_settings: dict) -> str:
+def cache_key(airframe, track, config, solver_settings: dict, tracker_settings: dict, start=None) -> str:
     """Hex digest naming the reference of `airframe` on `track` in `config` (a PhysicsConfig)."""
     h = hashlib.sha256()
     for part in (FORMAT, __version__, airframe.name, repr(config), sorted(solver_settings.items()),
-                 sorted(tracker_settings.items()), track.loop, track.start_position, track.bounds_min,
+                 sorted(tracker_settings.items()), start, track.loop, track.start_position, track.bounds_min,
                  track.bounds_max):
         h.update(repr(part).encode())
         h.update(b"\0")

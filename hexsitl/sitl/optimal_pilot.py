@@ -1,13 +1,18 @@
 """The optimal pilot: flies the body's time-optimal flight through its own track with the optimum's LQR tracker.
 
-`OptimalPilot(airframe, track, config)` solves the body's minimum-time flight through `track`
-(`hexsitl.optimal.solve_optimal`, default settings: from the fitness flight's start, at rest at the
-track start, one start-up lap then the periodic steady lap) in the physics the vehicle flies, and
-the time-varying LQR gains along it (`hexsitl.optimal.tracker.gains`: the simulator's own step
-linearised at every 10 ms sample). `prepare()` does both once (seconds in paper physics, about
-20 s in realistic physics) and caches them per (body, track, physics, settings) for the process
-and on disk (`optimal_cache`), so a second vehicle, a reboot, a pilot switch or a vehicle started
-after `adopt` (the demo's own solve) pays nothing.
+`OptimalPilot(airframe, track, config, start=None)` solves the body's minimum-time flight through
+`track` (`hexsitl.optimal.solve_optimal`, default settings: one start-up lap then the periodic
+steady lap) from `start` (the body at rest, level, hovering there; None: the fitness flight's
+start, at rest at the track start) in the physics the vehicle flies, and the time-varying LQR
+gains along it (`hexsitl.optimal.tracker.gains`: the simulator's own step linearised at every
+10 ms sample). The navigator starts it where Takeoff leaves the vehicle (`trajectory_start`: the
+takeoff point above home, when it lies START_MARGIN inside the track's bounds), so a mission
+races from its first step. Beside the trajectory's own gates in 12 s (`fitness`) the pilot knows
+the body's optimal fitness (`optimum`: the same solve from the track start; a second solve when
+the trajectory starts elsewhere). `prepare()` does it once (seconds in paper physics, about 20 s
+per solve in realistic physics) and caches it per (body, track, start, physics, settings) for the
+process and on disk (`optimal_cache`), so a second vehicle, a reboot, a pilot switch or a vehicle
+started after `adopt` (the demo's own solve) pays nothing.
 
 Flying: `act(k, state)` is the command of the k-th control step since the optimal leg started
 (time counts from the leg's start, where the body is at rest at the trajectory's start state).
@@ -20,18 +25,29 @@ with its reference (`ended(k)`).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from hexsitl.errors import HexsitlError
+from hexsitl.errors import ConfigError, HexsitlError, TrackError
 from hexsitl.models.dynamics import Physics, PhysicsConfig
 from hexsitl.optimal import OptimalConfig, OptimalResult, solve_optimal, tracker
 from hexsitl.optimal.step import to_command
 from hexsitl.sitl import optimal_cache
+from hexsitl.sitl.ground import inside
 
 #: fraction of the 12 s gain horizon after which step k is mapped back by whole steady laps
 PERIODIC_FROM = 0.5
 #: m: the optimal leg is given up (the vehicle holds) when the body is this far off the reference
 TRACK_LOST = 1.0
+#: m: the takeoff point starts the trajectory only this far inside the track's bounds (a start on
+#: the box's edge leaves the tracker no room: its first overshoot would leave the crash box)
+START_MARGIN = 0.5
+#: m: a trajectory from the takeoff point is solved in the track's box shrunk by this much (the
+#: optimum hugs the box where that pays: from circle's takeoff point it climbs to the ceiling, and
+#: a tracker millimetres off the reference would leave the mission area there); the track start's
+#: trajectory is the optimal fitness's own flight, solved in the full box
+BOX_ROOM = 0.1
 
 _MEMORY: dict = {}  # cache key -> (OptimalResult or None, reason or None, reference arrays or None)
 
@@ -41,30 +57,53 @@ def forget() -> None:
     _MEMORY.clear()
 
 
+def trajectory_start(track, takeoff_alt: float) -> np.ndarray | None:
+    """(3,) NED m: where Takeoff leaves the vehicle (takeoff_alt m above home, the NED origin) when
+    that point lies START_MARGIN inside `track`'s bounds, else None (the track start)."""
+    point = np.array([0.0, 0.0, -float(takeoff_alt)])
+    return point if inside(point, track.bounds_min, track.bounds_max, START_MARGIN) else None
+
+
 def _tracker_settings() -> dict:
-    return {**{f"w_{k}": v for k, v in tracker.WEIGHTS.items()}, "command_weight": tracker.COMMAND_WEIGHT}
+    return {**{f"w_{k}": v for k, v in tracker.WEIGHTS.items()}, "command_weight": tracker.COMMAND_WEIGHT,
+            "box_room": BOX_ROOM}
+
+
+def with_room(track, room: float = BOX_ROOM):
+    """`track` with its box shrunk by `room` m on every side (unchanged where that would leave a gate
+    or its start outside the box)."""
+    lo, hi = np.asarray(track.bounds_min, float) + room, np.asarray(track.bounds_max, float) - room
+    try:
+        return dataclasses.replace(track, bounds_min=tuple(lo.tolist()), bounds_max=tuple(hi.tolist()))
+    except TrackError:
+        return track
 
 
 class OptimalPilot:
     """The tracker of one body's optimal flight through one track (see the module doc).
 
     Args: airframe, track, config (the PhysicsConfig the vehicle flies); disk: use the disk cache
-    (`optimal_cache`) besides the process's own.
+    (`optimal_cache`) besides the process's own; start: (3,) NED m where the trajectory starts (the
+    body at rest, hovering, facing the track's start yaw), None: the track start.
     Attributes (after `prepare()`): reason (why there is no flight to track, or None); result
     (the OptimalResult when solved or adopted in this process, None when the reference came from
-    the disk cache); fitness (the optimal fitness); x_ref (T + 1, nx) and v_ref (T, n) the
+    the disk cache); fitness (the trajectory's gates in 12 s from its start); optimum (the body's
+    optimal fitness: gates in 12 s from the track start); x_ref (T + 1, nx) and v_ref (T, n) the
     reference in the solver's command variable; K (T, n, nx) the gains; steady_start (sample of
     the steady lap's start, None without one) and period (its steps); start (nx,) the
     trajectory's start state (at rest).
     """
 
-    def __init__(self, airframe, track, config: PhysicsConfig, disk: bool = True):
+    def __init__(self, airframe, track, config: PhysicsConfig, disk: bool = True, start=None):
         self.airframe, self.track, self.config, self.disk = airframe, track, config, disk
+        self.start_position = None if start is None else tuple(float(v) for v in np.asarray(start, dtype=float))
         self.physics: Physics = config.physics
-        self.key = optimal_cache.cache_key(airframe, track, config, OptimalConfig().to_dict(), _tracker_settings())
+        self.key = optimal_cache.cache_key(airframe, track, config, OptimalConfig().to_dict(), _tracker_settings(),
+                                           self.start_position)
         self.result: OptimalResult | None = None
         self.reason: str | None = None
         self.fitness: int | None = None
+        self.optimum: int | None = None
         self.steady_start: int | None = None
         self.period: int | None = None  # steps of the steady lap (None: no steady lap)
         self._base: int | None = None  # first sample of the periodic mapping (None: none)
@@ -82,9 +121,12 @@ class OptimalPilot:
         return self.reason
 
     def adopt(self, result: OptimalResult) -> OptimalPilot:
-        """Track `result` (a solve of this body, track and physics made elsewhere, e.g. by the demo)
-        and cache it, in the process and on disk, for a vehicle flying the same."""
-        entry = self._reference(result)
+        """Track `result` (a solve of this body, track, start and physics made elsewhere, e.g. by the
+        demo) and cache it, in the process and on disk, for a vehicle flying the same."""
+        if self.start_position is not None:
+            raise ConfigError("adopt takes a solve from the track start: this pilot starts at "
+                              f"{list(self.start_position)}")
+        entry = self._reference(result, None)
         _MEMORY[self.key] = entry
         self._prepared = False
         self._take(*entry)
@@ -92,19 +134,27 @@ class OptimalPilot:
 
     def _solve(self):
         try:
-            result = solve_optimal(self.airframe, self.track, self.config, OptimalConfig())
+            track = self.track if self.start_position is None else with_room(self.track)
+            result = solve_optimal(self.airframe, track, self.config, OptimalConfig(), start=self.start_position)
+            optimum = None
+            if self.start_position is not None and result.converged:  # the body's optimal fitness
+                optimum = solve_optimal(self.airframe, self.track, self.config, OptimalConfig()).fitness
         except HexsitlError as exc:  # a body that cannot hover, a track the solver refuses
             return None, f"no optimal flight: {exc}", None
         except (RuntimeError, ValueError, ArithmeticError) as exc:  # CasADi's evaluation errors (non-finite values)
             return None, f"no optimal flight: solve failed ({type(exc).__name__}: {exc})", None
-        return self._reference(result)
+        return self._reference(result, optimum)
 
-    def _reference(self, result: OptimalResult):
+    def _reference(self, result: OptimalResult, optimum: int | None):
+        """The cache entry of a solve from this pilot's start; optimum: the fitness from the track
+        start (None: the result's own, when it starts there)."""
         if not result.converged:
             return result, f"no optimal flight ({result.status}: {result.reason})", None
         x_ref, v_ref, K = tracker.gains(result, self.airframe, self.config)
         f = result.flight()
+        optimum = result.fitness if optimum is None else optimum
         arrays = {"x_ref": x_ref, "v_ref": v_ref, "K": K, "fitness": np.int64(result.fitness or 0),
+                  "optimum": np.int64(-1 if optimum is None else optimum),
                   "steady_start": np.int64(-1 if f.steady_start is None else f.steady_start),
                   "rows": np.int64(f.states.shape[0] - 1)}
         if self.disk:
@@ -118,6 +168,7 @@ class OptimalPilot:
             return
         self.x_ref, self.v_ref, self.K = arrays["x_ref"], arrays["v_ref"], arrays["K"]
         self.fitness = int(arrays["fitness"])
+        self.optimum = None if int(arrays["optimum"]) < 0 else int(arrays["optimum"])
         steady = int(arrays["steady_start"])
         self.steady_start = None if steady < 0 else steady
         self.period = None if self.steady_start is None else int(arrays["rows"]) - self.steady_start
@@ -130,7 +181,7 @@ class OptimalPilot:
 
     @property
     def start(self) -> np.ndarray:
-        """(nx,) the trajectory's start state: at rest at the track start (the fitness flight's start)."""
+        """(nx,) the trajectory's start state: at rest at its start (the track start unless given)."""
         return self.x_ref[0]
 
     # ---- flying ----------------------------------------------------------------------------------

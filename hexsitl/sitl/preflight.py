@@ -8,10 +8,11 @@ crash box (the env's out-of-bounds rule, EnvConfig.bounds, which includes the gr
 policy outputs a non-finite command. The vehicle's own simulator and state are never touched.
 
 The optimal pilot's check (`check_optimal`) is the same throwaway flight of its tracker: from the
-optimal trajectory's start state (at rest at the track start, where its leg begins) for the whole
-12 s fitness flight, by the same rules (finite, inside the crash box), and it also fails when
-there is no optimal flight to track (the solve did not converge, the body cannot hover). Its
-result carries the optimal fitness beside the gates the tracker passed.
+optimal trajectory's start state (at rest where its leg begins: the takeoff point or the track
+start) for the whole 12 s fitness flight, by the same rules (finite, inside the crash box), and it
+also fails when there is no optimal flight to track (the solve did not converge, the body cannot
+hover). Its result carries the trajectory's gates in 12 s and the body's optimal fitness beside
+the gates the tracker passed.
 """
 
 from __future__ import annotations
@@ -32,13 +33,15 @@ ENTRY_OFFSET = StartConfig().gate_offset  # m before gate 0, where training epis
 @dataclass(frozen=True)
 class PreflightResult:
     """ok: the pilot held the body; reason: why not ('' when ok); flown: simulated s; gates passed;
-    optimum: the optimal fitness the optimal pilot's tracker flew against (None for a policy)."""
+    trajectory: the gates in 12 s of the trajectory the optimal pilot's tracker flew, from its start;
+    optimum: the body's optimal fitness (gates in 12 s from the track start); both None for a policy."""
 
     ok: bool
     reason: str
     flown: float
     gates: int
     optimum: int | None = None
+    trajectory: int | None = None
 
 
 def start_state(controller, track) -> np.ndarray:
@@ -82,7 +85,7 @@ def check_optimal(pilot, seconds: float = FITNESS_SECONDS, body=None) -> Preflig
     reason = pilot.prepare()
     if reason is not None:
         return PreflightResult(False, reason, 0.0, 0)
-    track, optimum = pilot.track, pilot.fitness
+    track, known = pilot.track, {"optimum": pilot.optimum, "trajectory": pilot.fitness}
     sim = Simulator(pilot.airframe if body is None else body, pilot.config)
     lo, hi = EnvConfig().bounds(track)
     state = np.array(pilot.start, dtype=float)
@@ -92,15 +95,15 @@ def check_optimal(pilot, seconds: float = FITNESS_SECONDS, body=None) -> Preflig
     steps = int(round(seconds / dt))
     for i in range(steps):
         if pilot.ended(i):
-            return PreflightResult(True, "", i * dt, tracker.passed, optimum)
+            return PreflightResult(True, "", i * dt, tracker.passed, **known)
         u = pilot.act(i, state)
         state = np.asarray(sim.step(state[None], u[None])[0], dtype=float)
         t = (i + 1) * dt
         if not np.all(np.isfinite(state)) or bool(np.any(sim.invalid)):
-            return PreflightResult(False, f"diverged at {t:.2f} s", t, tracker.passed, optimum)
+            return PreflightResult(False, f"diverged at {t:.2f} s", t, tracker.passed, **known)
         p = state[0:3]
         if not inside(p, lo, hi):
             where = "hit the ground" if p[2] > hi[2] else "left box"
-            return PreflightResult(False, f"{where} at {t:.2f} s", t, tracker.passed, optimum)
+            return PreflightResult(False, f"{where} at {t:.2f} s", t, tracker.passed, **known)
         tracker.update(p)
-    return PreflightResult(True, "", steps * dt, tracker.passed, optimum)
+    return PreflightResult(True, "", steps * dt, tracker.passed, **known)
