@@ -11,6 +11,7 @@ Weights follow Bryson's rule on the solver's state scale.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
 
 import casadi as ca
@@ -20,7 +21,6 @@ from hexsitl.actions import commands_to_actions
 from hexsitl.env.config import CrashReason
 from hexsitl.env.factory import make_core
 from hexsitl.models.dynamics import Physics, PhysicsConfig, param_vector
-from hexsitl.optimal.config import FITNESS_SECONDS
 from hexsitl.optimal.gates import tile_steady
 from hexsitl.optimal.plan import fitness_env
 from hexsitl.optimal.result import OptimalResult
@@ -56,9 +56,9 @@ def _weights(physics: Physics, nx: int, xs: np.ndarray) -> np.ndarray:
 def gains(result: OptimalResult, airframe, physics: PhysicsConfig):
     """(x_ref (T + 1, nx), v_ref (T, n), K (T, n, nx)) of the 12 s reference."""
     f = result.flight()
-    steps = int(round(FITNESS_SECONDS / physics.dt))
-    x_ref = tile_steady(f.states, f.steady_start, steps + 1)
     v_ref = from_command(physics.physics, fitness_commands(result))
+    steps = v_ref.shape[0]  # 1200, or the solved flight's own steps without a steady lap
+    x_ref = tile_steady(f.states, f.steady_start, steps + 1)
     n, nx = v_ref.shape[1], x_ref.shape[1]
     p = param_vector(airframe, physics)
     J = _jacobians(physics, n, steps)
@@ -78,20 +78,58 @@ def gains(result: OptimalResult, airframe, physics: PhysicsConfig):
     return x_ref, v_ref, K
 
 
-def track_flight(result: OptimalResult, airframe, track, physics: PhysicsConfig) -> tuple[int, str]:
-    """(gates, end reason: "timeout" when it flew the whole 12 s) of the tracker flying the fitness
-    flight in the racing env from its start."""
+@dataclass(frozen=True, eq=False)
+class TrackedFlight:
+    """The tracker's flight in the env: gates the env counted, how it ended ("timeout": the whole 12 s),
+    states (K + 1, nx) from the start (the last one before an auto-reset), x_ref (K + 1, nx) the
+    reference at the same steps, commands (K, n) U flown, clipped (K,) whether the feedback command
+    was clipped to [0, 1] on any rotor at that step."""
+
+    gates: int
+    end: str
+    states: np.ndarray
+    x_ref: np.ndarray
+    commands: np.ndarray
+    clipped: np.ndarray
+
+    def position_error(self) -> np.ndarray:
+        """(K + 1,) largest per-axis distance (m) of the flown position from the reference's."""
+        return np.abs(self.states[:, 0:3] - self.x_ref[:, 0:3]).max(axis=1)
+
+
+def fly(result: OptimalResult, airframe, track, physics: PhysicsConfig) -> TrackedFlight:
+    """The tracker flying the fitness flight in the racing env from its start, recorded."""
     x_ref, v_ref, K = gains(result, airframe, physics)
     env = fitness_env(physics)
     core = make_core(airframe, track, env, n_envs=1, seed=0, backend="numpy")
     core.reset(0)
     paper = physics.physics is Physics.PAPER
+    states, commands, clipped = [core.states[0].copy()], [], []
+    gates, end = None, "running"
     for k in range(v_ref.shape[0]):
         err = core.states[0] - x_ref[k]
         if paper:
             err[6:9] = (err[6:9] + np.pi) % (2 * np.pi) - np.pi
-        v = np.clip(v_ref[k] - K[k] @ err, 0.0, 1.0)
-        out = core.step(commands_to_actions(to_command(physics.physics, v)[None]))
-        if out.done_idx.size:
-            return int(out.ep_gates[0]), CrashReason(int(out.ep_crash[0])).name.lower()
-    return int(core.gates[0]), "running"  # pragma: no cover - the env truncates at 12 s
+        raw = v_ref[k] - K[k] @ err
+        v = np.clip(raw, 0.0, 1.0)
+        u = to_command(physics.physics, v)
+        before = core.states.copy()
+        out = core.step(commands_to_actions(u[None]))
+        commands.append(u)
+        clipped.append(bool(np.any(v != raw)))
+        if out.done_idx.size:  # the env reset itself: its last state is the step from the one before
+            states.append(core.sim.step(before, u[None])[0])
+            gates, end = int(out.ep_gates[0]), CrashReason(int(out.ep_crash[0])).name.lower()
+            break
+        states.append(core.states[0].copy())
+    if gates is None:  # pragma: no cover - the env truncates at 12 s
+        gates = int(core.gates[0])
+    n = len(commands)
+    return TrackedFlight(gates, end, np.array(states), x_ref[:n + 1], np.array(commands), np.array(clipped))
+
+
+def track_flight(result: OptimalResult, airframe, track, physics: PhysicsConfig) -> tuple[int, str]:
+    """(gates, end reason: "timeout" when it flew the whole 12 s) of the tracker flying the fitness
+    flight in the racing env from its start."""
+    flight = fly(result, airframe, track, physics)
+    return flight.gates, flight.end

@@ -4,7 +4,8 @@
 (the compiled C generated from the same CasADi step the grid stage used) and compares with the
 next row. `env_gates` flies the solved commands open loop in the racing env from the fitness
 start and counts the gates by the env itself. `fitness_commands` is the 12 s command sequence
-with the steady lap repeated (for a tracker's reference; open loop it does not hold).
+with the steady lap repeated (the tracker's reference; flown open loop it holds on some bodies
+only: the solver's residual, ~1e-7 per step, grows along an unstable flight).
 """
 
 from __future__ import annotations
@@ -46,15 +47,20 @@ def replay_errors(result: OptimalResult, airframe, physics: PhysicsConfig) -> tu
 
 
 def fitness_commands(result: OptimalResult) -> np.ndarray:
-    """(1200, n) the commands of the 12 s fitness flight: the flight, its steady lap repeated."""
+    """(1200, n) the commands of the 12 s fitness flight: the flight, then its steady lap's commands
+    (U[steady_start:]) repeated; without a steady lap the solved flight's own (T, n)."""
     f = result.flight()
     if f.dt is None:
         raise ConfigError("a free-time result has no fixed command period")
     steps = int(round(FITNESS_SECONDS / f.dt))
     U = f.commands
     steady = f.steady_start
-    # commands tile like states shifted by one: command i leads from row i to row i + 1
-    padded = np.vstack([U, U[-1:]])
+    if steady is None:
+        return U[:steps]
+    # command i leads from state row i to row i + 1; the last state row T is the steady lap's
+    # first (row steady_start), so the command flown from it is U[steady_start], not U[T - 1]:
+    # the commands past the solved flight are U[steady_start:] repeated
+    padded = np.vstack([U, U[steady:steady + 1]])
     return tile_steady(padded, steady, steps + 1)[:steps]
 
 
@@ -64,7 +70,11 @@ def env_gates(result: OptimalResult, airframe, track, physics: PhysicsConfig) ->
     in the racing env from the fitness start.
 
     Open loop only over the solved flight: an aggressive flight is unstable, and the solver's
-    constraint residual (~1e-8) grows until a repeated steady lap leaves the track after a few laps.
+    constraint residual (~1e-7 per step in velocity and attitude) grows along it. Over the solved
+    flight it usually stays inside the solver's margins (crossing_eps past each gate plane, the
+    box), but not always: on shuttlerun two of the benchmark's ten bodies drift 1e-6 m past the box's
+    floor that the optimum skims by 1.3e-6 m (5 of 8 gates), or 1.4e-4 m short of the last crossing
+    (7 of 8). A tracker holds them (`tracker`).
     """
     env = fitness_env(physics)
     core = make_core(airframe, track, env, n_envs=1, seed=0, backend="numpy")
