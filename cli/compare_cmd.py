@@ -56,7 +56,7 @@ class _Display(TrainingsBar):
               help="Significance level of the verdicts (Holm-adjusted).")
 @click.option("--optimal", "optimal", type=click.Choice(["off", "cached", "solve"]), default="cached",
               show_default=True, help="Each design's optimal fitness per task beside its gates: cached values only "
-              "(OUT/optimal_cache.sqlite), solve the missing ones (designs x tasks solves) and cache them, or off.")
+              "(hexsitl's cache of optima), solve the missing ones (designs x tasks solves) and cache them, or off.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def compare(designs, tasks, repeats, steps, physics, threads, seed, baseline, evaluator, sets, backend, workers,
             address, out, force, resume_dir, alpha, optimal, quiet):

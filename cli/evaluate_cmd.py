@@ -3,8 +3,8 @@
 The flight is flown once: the --png figure and the --html 3-D replay are drawn from the flight
 the evaluation returns. viser (the view extra) loads only with --html. Beside the gates it shows
 the body's optimal fitness on the flown track (`hexsitl.optimal`, the gates of its time-optimal
-flight in the same 12 s) and the policy's share of it, solved once and cached in
-optimal_cache.sqlite beside the policy (`hexsitl.reports.optimum`); --no-optimum skips it.
+flight in the same 12 s) and the policy's share of it, solved once and cached in hexsitl's
+cache of optima (`hexsitl.optimal.cache`, via `hexsitl.reports.optimum`); --no-optimum skips it.
 """
 
 from __future__ import annotations
@@ -66,15 +66,12 @@ def evaluate(policy, track, model, crash_means_zero, png, html, force, no_optimu
 
 def _optimum(policy, result) -> dict:
     """The flown body's optimal fitness on the flown track and the policy's gates as a share of it."""
-    from pathlib import Path
-
     from hexsitl.reports.optimum import OptimumCache, OptimumMode, body_optimum
 
     flight = result.flight
-    folder = Path(policy) if Path(policy).is_dir() else Path(policy).parent
     body = flight.airframe
     opt = body_optimum(body.genome, body.propeller.name, flight.track.to_toml(), flight.physics,
-                       OptimumCache(folder), OptimumMode.SOLVE, body.name)
+                       OptimumCache(), OptimumMode.SOLVE, body.name)
     assert opt is not None  # mode solve always answers
     ratio = opt.ratio(result.gates)
     return {**opt.to_dict(), "physics": flight.physics, "ratio": None if ratio != ratio else round(ratio, 4)}

@@ -21,7 +21,7 @@ from hexsitl.cli.options import force_option
               "(default: each run's dynamics_window, capped at a tenth of the episodes).")
 @click.option("--optimal", "optimal", type=click.Choice(["off", "cached", "solve"]), default="solve",
               show_default=True, help="Each body's optimal fitness beside its policies' gates: solve the missing "
-              "ones (a few bodies per run; cached in RUN/optimal_cache.sqlite), cached values only, or off.")
+              "ones (a few bodies per run; cached in hexsitl's cache of optima), cached values only, or off.")
 def report(runs, out, force, dpi, window, optimal):
     """Report evolution runs: fitness, diversity and learning dynamics over generations (bands
     across runs of a track), the best bodies, and reward curves of best body vs baseline.

@@ -258,17 +258,19 @@ def test_real_tiny_budget_comparison(tmp_path):
     assert (out / "report" / "index.html").is_file()
 
 
-def test_the_designs_optimal_fitness_beside_their_gates_cached_and_solved(tmp_path, finished):
+def test_the_designs_optimal_fitness_beside_their_gates_cached_and_solved(tmp_path, finished, monkeypatch):
     from hexsitl.optimal import solve_optimal
     from hexsitl.reports.compare_report import limit_rows
-    from hexsitl.reports.optimum import CACHE_FILE
     from hexsitl.tracks import Track
+
+    monkeypatch.setenv("HEXSITL_CACHE_DIR", str(tmp_path / "cache"))  # an empty cache of optima
+    cached = tmp_path / "cache" / "optimal"
 
     out, _ = finished  # realistic physics: the default reads the cache only, and nothing is cached
     comp = load_comparison(out)
     assert limit_rows(out, comp, "off") == []
     rows = limit_rows(out, comp, "cached")
-    assert len(rows) == 2 * 3 and all(r["optimum"] is None for r in rows) and not (out / CACHE_FILE).exists()
+    assert len(rows) == 2 * 3 and all(r["optimum"] is None for r in rows) and not cached.exists()
     assert rows[0]["median"] == np.median(comp.samples["fitness"][rows[0]["task"]][rows[0]["design"]])
     # a paper-physics comparison, solved on --resume --optimal solve, then read from its cache
     small = tmp_path / "small"
@@ -285,7 +287,7 @@ def test_the_designs_optimal_fitness_beside_their_gates_cached_and_solved(tmp_pa
         truth = solve_optimal(Airframe.load({"q": "quadcopter"}.get(r["design"], r["design"])), track, "paper")
         assert r["optimal_fitness"] == truth.fitness and r["optimum"]["source"] == "solved"
         assert r["median_ratio"] == r["median"] / truth.fitness
-    assert "optimum" in result.output and (small / CACHE_FILE).is_file()
+    assert "optimum" in result.output and len(list(cached.glob("*.json"))) == len(data["limits"])  # a record per design and task
     again = limit_rows(small, load_comparison(small), "cached")
     assert [r["optimal_fitness"] for r in again] == [r["optimal_fitness"] for r in data["limits"]]
     assert {r["optimum"]["source"] for r in again} == {"cache"}

@@ -185,10 +185,12 @@ def test_the_tracker_flies_the_optimum_in_the_env(paper_circle, hexacopter, circ
     assert gates >= 0.95 * paper_circle.fitness and end == "timeout"
 
 
-def test_evaluate_shows_the_policy_beside_its_bodys_optimum(tmp_path, paper_circle, hexacopter, circle):
+def test_evaluate_shows_the_policy_beside_its_bodys_optimum(tmp_path, paper_circle, hexacopter, circle, monkeypatch):
     """`hexsitl evaluate` reports the body's optimal fitness (solved once, then read from the cache
-    beside the policy) and the policy's gates as a share of it; --no-optimum leaves it out."""
+    of optima) and the policy's gates as a share of it; --no-optimum leaves it out."""
     import shutil
+
+    monkeypatch.setenv("HEXSITL_CACHE_DIR", str(tmp_path / "cache"))  # an empty cache of optima
 
     from click.testing import CliRunner
 

@@ -313,17 +313,19 @@ def test_verdicts_test_the_cold_retrainings_by_value(tmp_path):
 
 
 # ---- learned vs limit: the bodies' optimal fitness beside their policies' gates ---------------------
-def test_learned_vs_limit_solves_once_caches_and_reads_the_cache(tmp_path):
+def test_learned_vs_limit_solves_once_caches_and_reads_the_cache(tmp_path, monkeypatch):
     from hexsitl.optimal import solve_optimal
     from hexsitl.reports.limits import run_limits
-    from hexsitl.reports.optimum import CACHE_FILE
     from hexsitl.tracks import Track
+
+    monkeypatch.setenv("HEXSITL_CACHE_DIR", str(tmp_path / "cache"))  # an empty cache of optima
+    cached = tmp_path / "cache" / "optimal"
 
     run = D.load_run(_synthetic(tmp_path / "A"))
     assert run_limits(run, "off") == []
     cold = run_limits(run, "cached")  # nothing cached yet: no optimum, gates still shown
     assert [r.body for r in cold] == ["final best", "generation-0 best", "hexacopter"]
-    assert all(r.optimum is None for r in cold) and not (tmp_path / "A" / CACHE_FILE).exists()
+    assert all(r.optimum is None for r in cold) and not cached.exists()
     assert [r.run_gates for r in cold] == [6.0, 4.0, 5.0] and cold[0].fresh == (5.0,) and cold[2].fresh == (7.0,)
     solved = run_limits(run, "solve")
     track = Track.load("circle")
@@ -334,7 +336,8 @@ def test_learned_vs_limit_solves_once_caches_and_reads_the_cache(tmp_path):
         assert r.ratio(r.median) == r.median / truth.fitness if r.fresh else math.isnan(r.ratio(r.median))
     # generation 0's best is the hexacopter's genome: solved once, the baseline's is the cached value
     assert [r.optimum.source for r in solved] == ["solved", "solved", "cache"]
-    again = run_limits(run, "cached")  # from RUN/optimal_cache.sqlite, no solve
+    assert len(list(cached.glob("*.json"))) == 2  # one record per distinct body
+    again = run_limits(run, "cached")  # from the cache's records, no solve
     assert [r.optimum.source for r in again] == ["cache"] * 3
     assert [r.optimum.fitness for r in again] == [r.optimum.fitness for r in solved]
     d = again[0].to_dict()

@@ -29,17 +29,23 @@ pytest.importorskip("onnxruntime")
 from hexsitl.errors import ConfigError  # noqa: E402
 from hexsitl.models.airframe import Airframe  # noqa: E402
 from hexsitl.models.control import PositionController  # noqa: E402
-from hexsitl.optimal import OptimalConfig, solve_optimal  # noqa: E402
+from hexsitl.optimal import OptimalConfig, cache, solve_optimal  # noqa: E402
 from hexsitl.optimal.gates import tile_steady  # noqa: E402
 from hexsitl.optimal.step import to_command  # noqa: E402
 from hexsitl.simulator import Simulator  # noqa: E402
-from hexsitl.sitl import optimal_cache  # noqa: E402
 from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
 from hexsitl.sitl.leg_plan import Pilot, PilotMode, plan_legs  # noqa: E402
 from hexsitl.sitl.mission import Mission  # noqa: E402
 from hexsitl.sitl.modes import CommandResult, FlightMode, Phase, Severity  # noqa: E402
-from hexsitl.sitl.optimal_pilot import BOX_ROOM, TRACK_LOST, OptimalPilot, forget, trajectory_start  # noqa: E402
+from hexsitl.sitl.optimal_pilot import (  # noqa: E402
+    ARRAY_FIELDS,
+    BOX_ROOM,
+    TRACK_LOST,
+    OptimalPilot,
+    forget,
+    trajectory_start,
+)
 from hexsitl.sitl.params import ParamStore  # noqa: E402
 from hexsitl.sitl.policy_pilot import OnnxPilot  # noqa: E402
 from hexsitl.sitl.preflight import check_optimal  # noqa: E402
@@ -155,7 +161,15 @@ def test_disk_cache_round_trip(pilot, contract, cache_dir):
     assert check_optimal(again) == check_optimal(pilot)
     # another body is another key: not taken from this cache
     other = OptimalPilot(Airframe.load("tilted"), contract.track, contract.physics)
-    assert other.key != pilot.key and optimal_cache.load(other.key) is None
+    assert other.key != pilot.key and cache.load_arrays(other.key, ARRAY_FIELDS) is None
+    # the optimal fitness is also a record of the one cache, under the key the reports use
+    from hexsitl.reports.optimum import optimum_key
+
+    assert pilot.optimum_key == optimum_key(contract.airframe.genome, contract.airframe.propeller.name,
+                                            contract.track.to_toml(), contract.physics.physics.value)
+    record = cache.load_record(pilot.optimum_key)
+    assert (record["fitness"], record["total_time"], record["converged"]) == (pilot.fitness, pilot.result.total_time,
+                                                                             True)
 
 
 def test_preflight_flies_the_optimum_and_fails_on_another_body(pilot, solved):

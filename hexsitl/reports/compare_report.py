@@ -39,7 +39,7 @@ def _design_rows(config) -> tuple:
 
 def limit_rows(out: Path, comp, mode) -> list[dict]:
     """Every (task, design): its trainings' gates (n, median, max) beside the design's optimal fitness
-    on that task, and the ratios (optimum from OUT/optimal_cache.sqlite, or solved with mode solve)."""
+    on that task, and the ratios (optimum from the optimal cache, or solved with mode solve)."""
     from hexsitl.reports.compare import task_dir
     from hexsitl.reports.optimum import OptimumCache, OptimumMode, body_optimum, gates_summary
     from hexsitl.tracks import Track
@@ -47,7 +47,7 @@ def limit_rows(out: Path, comp, mode) -> list[dict]:
     mode = OptimumMode.parse(mode)
     if mode is OptimumMode.OFF:
         return []
-    cfg, cache, rows = comp.config, OptimumCache(out), []
+    cfg, cache, rows = comp.config, OptimumCache(), []
     designs = {d.label: d for d in cfg.designs}
     for task in comp.tasks:
         track = task_dir(out, cfg, task) / layout.TRACK
@@ -71,7 +71,7 @@ def write_compare_report(out, report_dir=None, *, dpi: int = 100, alpha: float =
 
     The report folder is written beside its place and renamed into it when complete. `optimal`
     (`OptimumMode`): each design's optimal fitness per task beside its gates, "cached" (default:
-    only what OUT/optimal_cache.sqlite holds, never slow), "solve" (solve the missing ones, D x T
+    only what the optimal cache holds, never slow), "solve" (solve the missing ones, D x T
     solves, and cache them) or "off".
 
     Files: radar_max.png, radar_median.png, box_fitness.png, box_lap_time.png,
@@ -137,7 +137,7 @@ def _write(out: Path, comp, rows, tmp: Path, dpi: int, alpha: float, limits: lis
     if limits:
         page.section("Learned vs limit (gates against the design's optimal fitness)").add(
             Text("Optimal fitness: gates of the design's time-optimal flight within the 12 s fitness flight "
-                 "(hexsitl optimal). Ratio = gates / optimal fitness. '-': not in OUT/optimal_cache.sqlite "
+                 "(hexsitl optimal). Ratio = gates / optimal fitness. '-': not in the optimal cache "
                  "(hexsitl compare --resume OUT --optimal solve computes and caches them).", note=True),
             Table(("task", "design", "optimal fitness", "n", "median gates", "median ratio", "max gates",
                    "max ratio"), tuple((r["task"], r["design"], r["optimal_fitness"], r["n"], r["median"],

@@ -72,7 +72,7 @@ def run_limits(run, mode: OptimumMode | str = OptimumMode.CACHED) -> list[LimitR
         return []
     frozen = run.path / layout.TRACK  # the run's own copy; the config's track where it has none
     track_toml = Track.load(frozen if frozen.is_file() else run.config.track).to_toml()
-    cfg, cache = run.config, OptimumCache(run.path)
+    cfg, cache = run.config, OptimumCache()
     physics = cfg.physics
 
     def limit(genome, propeller, name, training) -> Optimum | None:

@@ -1,22 +1,19 @@
 """Bodies' optimal fitness beside their policies' gates: read from a run store, a cache, or solved once and cached.
 
-The optimum of a body on a track (`hexsitl.optimal`, the evolution's search settings) is keyed by
-(genome, propeller, track TOML, physics, solver settings) and cached in an SQLite file beside the
-run or comparison (`optimal_cache.sqlite`, table `optimal_cache`), so a report solves each body
-once. An optimal-fitness run's store already holds its bodies' optima and is read first.
+The optimum of a body on a track (`hexsitl.optimal`, the evolution's search settings) is a record
+in hexsitl's one cache of optima (`hexsitl.optimal.cache`: `HEXSITL_CACHE_DIR`, else the user cache
+folder, `optimal/`), keyed by genome, propeller, track, physics, solver settings and the solver's
+version, so each body is solved once for every report, comparison, evaluation and the SITL's
+optimal pilot. An optimal-fitness run's store already holds its bodies' optima and is read first.
 `OptimumMode` says how far a report goes: off, cached (stored or cached values only: never slow)
 or solve (solve what is missing, then cache it).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import sqlite3
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -28,14 +25,9 @@ else:  # pragma: no cover
 from hexsitl.enums import ParseEnum
 from hexsitl.errors import AirframeError
 from hexsitl.evolution.optimal_fitness import OPTIMAL_KEY, SEARCH_CONFIG, solve_body
-from hexsitl.evolution.store import now
 from hexsitl.models.airframe import Airframe
+from hexsitl.optimal import cache as optima
 from hexsitl.tracks import Track
-
-#: the cache file beside a run or comparison
-CACHE_FILE = "optimal_cache.sqlite"
-_SCHEMA = ("CREATE TABLE IF NOT EXISTS optimal_cache (key TEXT PRIMARY KEY, body TEXT NOT NULL, "
-           "track TEXT NOT NULL, physics TEXT NOT NULL, value TEXT NOT NULL, created TEXT NOT NULL)")
 
 
 class OptimumMode(ParseEnum, what="optimal mode"):
@@ -82,45 +74,26 @@ class Optimum:
                 "reason": self.reason, "source": self.source}
 
 
+def _track(track_toml: str, name: str = "body") -> Track:
+    return Track.from_dict(_toml.loads(track_toml), source=f"{name} track")
+
+
 def optimum_key(genome, propeller: str, track_toml: str, physics: str) -> str:
-    """The cache key of one (body, track, physics) under the search's solver settings (sha256 hex)."""
-    g = [[float(v).hex() for v in arm] for arm in np.asarray(genome, dtype=float)]
-    blob = json.dumps({"genome": g, "propeller": propeller, "track": track_toml, "physics": physics,
-                       "config": SEARCH_CONFIG.to_dict()}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()
+    """The cache key of one (body, track, physics) under the search's solver settings (sha256 hex;
+    `hexsitl.optimal.cache.optimum_key` of the parsed track)."""
+    return optima.optimum_key(genome, propeller, _track(track_toml), physics, SEARCH_CONFIG)
 
 
 class OptimumCache:
-    """The SQLite cache of optima beside a run or comparison (created on first write; never required:
-    a folder that cannot be written just goes uncached)."""
-
-    def __init__(self, folder):
-        self.path = Path(folder) / CACHE_FILE
+    """Optima as records of hexsitl's one cache of optima (`hexsitl.optimal.cache`; never required:
+    a cache folder that cannot be written just goes uncached)."""
 
     def get(self, key: str) -> Optimum | None:
-        if not self.path.is_file():
-            return None
-        try:
-            with sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0) as conn:
-                row = conn.execute("SELECT value FROM optimal_cache WHERE key=?", (key,)).fetchone()
-        except sqlite3.Error:
-            return None
-        return None if row is None else Optimum.from_info(json.loads(row[0]), "cache")
+        record = optima.load_record(key)
+        return None if record is None else Optimum.from_info(record, "cache")
 
     def put(self, key: str, body: str, track: str, physics: str, info: dict) -> None:
-        try:
-            conn = sqlite3.connect(self.path, timeout=30.0)
-        except sqlite3.Error:
-            return
-        try:
-            with conn:
-                conn.execute(_SCHEMA)
-                conn.execute("INSERT OR REPLACE INTO optimal_cache VALUES (?, ?, ?, ?, ?, ?)",
-                             (key, body, track, physics, json.dumps(info, allow_nan=False), now()))
-        except sqlite3.Error:
-            pass
-        finally:
-            conn.close()
+        optima.store_record(key, info, body=body, track=track, physics=physics)
 
 
 def body_optimum(genome, propeller: str, track_toml: str, physics: str, cache: OptimumCache | None,
@@ -129,11 +102,11 @@ def body_optimum(genome, propeller: str, track_toml: str, physics: str, cache: O
     mode = OptimumMode.parse(mode)
     if mode is OptimumMode.OFF:
         return None
+    track = _track(track_toml, name)
     key = optimum_key(genome, propeller, track_toml, physics)
     hit = cache.get(key) if cache is not None else None
     if hit is not None or mode is not OptimumMode.SOLVE:
         return hit
-    track = Track.from_dict(_toml.loads(track_toml), source=f"{name} track")
     try:
         airframe = Airframe.from_genome(np.asarray(genome, dtype=float), propeller, name=name)
     except AirframeError as exc:  # a genome the airframe refuses has no optimum
@@ -141,8 +114,7 @@ def body_optimum(genome, propeller: str, track_toml: str, physics: str, cache: O
     else:
         _, info = solve_body(airframe, track, physics)
     if cache is not None:
-        cache.put(key, name, track.name, physics, {k: info.get(k) for k in ("converged", "fitness",
-                                                                               "total_time", "reason")})
+        cache.put(key, name, track.name, physics, info)
     return Optimum.from_info(info, "solved")
 
 
@@ -160,5 +132,5 @@ def gates_summary(values) -> tuple[int, float, float]:
     return int(x.size), float(np.median(x)), float(x.max())
 
 
-__all__ = ["CACHE_FILE", "Optimum", "OptimumCache", "OptimumMode", "body_optimum", "gates_summary",
+__all__ = ["Optimum", "OptimumCache", "OptimumMode", "body_optimum", "gates_summary",
            "optimum_key", "stored_optimum"]

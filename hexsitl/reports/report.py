@@ -156,8 +156,8 @@ def write_report(run_dirs, out_dir, *, dpi: int = 100, window: int | None = None
         dpi: resolution of the PNG figures.
         window: smoothing window of the reward curves (default: each run's dynamics_window).
         optimal: the bodies' optimal fitness beside their policies' gates (`OptimumMode`): "off",
-            "cached" (stored in an optimal-fitness run or cached beside the run; default) or
-            "solve" (solve the missing ones and cache them in RUN/optimal_cache.sqlite).
+            "cached" (stored in an optimal-fitness run or in the optimal cache; default) or
+            "solve" (solve the missing ones and cache them: `hexsitl.optimal.cache`).
     """
     from hexsitl.reports.optimum import OptimumMode
 

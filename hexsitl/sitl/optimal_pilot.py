@@ -11,8 +11,9 @@ races from its first step. Beside the trajectory's own gates in 12 s (`fitness`)
 the body's optimal fitness (`optimum`: the same solve from the track start; a second solve when
 the trajectory starts elsewhere). `prepare()` does it once (seconds in paper physics, about 20 s
 per solve in realistic physics) and caches it per (body, track, start, physics, settings) for the
-process and on disk (`optimal_cache`), so a second vehicle, a reboot, a pilot switch or a vehicle
-started after `adopt` (the demo's own solve) pays nothing.
+process and on disk (`hexsitl.optimal.cache`: the reference and gains as arrays, the optimal
+fitness as the record that reports read too), so a second vehicle, a reboot, a pilot switch or a
+vehicle started after `adopt` (the demo's own solve) pays nothing.
 
 Flying: `act(k, state)` is the command of the k-th control step since the optimal leg started
 (time counts from the leg's start, where the body is at rest at the trajectory's start state).
@@ -31,9 +32,8 @@ import numpy as np
 
 from hexsitl.errors import ConfigError, HexsitlError, TrackError
 from hexsitl.models.dynamics import Physics, PhysicsConfig
-from hexsitl.optimal import OptimalConfig, OptimalResult, solve_optimal, tracker
+from hexsitl.optimal import OptimalConfig, OptimalResult, cache, solve_optimal, tracker
 from hexsitl.optimal.step import to_command
-from hexsitl.sitl import optimal_cache
 from hexsitl.sitl.ground import inside
 
 #: fraction of the 12 s gain horizon after which step k is mapped back by whole steady laps
@@ -43,6 +43,9 @@ TRACK_LOST = 1.0
 #: m: the takeoff point starts the trajectory only this far inside the track's bounds (a start on
 #: the box's edge leaves the tracker no room: its first overshoot would leave the crash box)
 START_MARGIN = 0.5
+#: the arrays of a cached reference; ARRAYS_FORMAT is bumped when they change meaning
+ARRAY_FIELDS = ("x_ref", "v_ref", "K", "fitness", "optimum", "steady_start", "rows")
+ARRAYS_FORMAT = 2
 #: m: a trajectory from the takeoff point is solved in the track's box shrunk by this much (the
 #: optimum hugs the box where that pays: from circle's takeoff point it climbs to the ceiling, and
 #: a tracker millimetres off the reference would leave the mission area there); the track start's
@@ -64,9 +67,10 @@ def trajectory_start(track, takeoff_alt: float) -> np.ndarray | None:
     return point if inside(point, track.bounds_min, track.bounds_max, START_MARGIN) else None
 
 
-def _tracker_settings() -> dict:
-    return {**{f"w_{k}": v for k, v in tracker.WEIGHTS.items()}, "command_weight": tracker.COMMAND_WEIGHT,
-            "box_room": BOX_ROOM}
+def _pilot_settings() -> dict:
+    """What the pilot's arrays depend on besides the solve: their format, the tracker's weights, the box room."""
+    return {"arrays": ARRAYS_FORMAT, **{f"w_{k}": v for k, v in tracker.WEIGHTS.items()},
+            "command_weight": tracker.COMMAND_WEIGHT, "box_room": BOX_ROOM}
 
 
 def with_room(track, room: float = BOX_ROOM):
@@ -83,7 +87,7 @@ class OptimalPilot:
     """The tracker of one body's optimal flight through one track (see the module doc).
 
     Args: airframe, track, config (the PhysicsConfig the vehicle flies); disk: use the disk cache
-    (`optimal_cache`) besides the process's own; start: (3,) NED m where the trajectory starts (the
+    (`hexsitl.optimal.cache`) besides the process's own; start: (3,) NED m where the trajectory starts (the
     body at rest, hovering, facing the track's start yaw), None: the track start.
     Attributes (after `prepare()`): reason (why there is no flight to track, or None); result
     (the OptimalResult when solved or adopted in this process, None when the reference came from
@@ -98,8 +102,9 @@ class OptimalPilot:
         self.airframe, self.track, self.config, self.disk = airframe, track, config, disk
         self.start_position = None if start is None else tuple(float(v) for v in np.asarray(start, dtype=float))
         self.physics: Physics = config.physics
-        self.key = optimal_cache.cache_key(airframe, track, config, OptimalConfig().to_dict(), _tracker_settings(),
-                                           self.start_position)
+        self.key = cache.body_key(airframe, track, config, OptimalConfig(), self.start_position, _pilot_settings())
+        #: the key of the body's optimal-fitness record (from the track start, the solver's default settings)
+        self.optimum_key = cache.body_key(airframe, track, config, OptimalConfig())
         self.result: OptimalResult | None = None
         self.reason: str | None = None
         self.fitness: int | None = None
@@ -115,7 +120,7 @@ class OptimalPilot:
         if self._prepared:
             return self.reason
         if self.key not in _MEMORY:
-            arrays = optimal_cache.load(self.key) if self.disk else None
+            arrays = cache.load_arrays(self.key, ARRAY_FIELDS) if self.disk else None
             _MEMORY[self.key] = (None, None, arrays) if arrays is not None else self._solve()
         self._take(*_MEMORY[self.key])
         return self.reason
@@ -138,27 +143,42 @@ class OptimalPilot:
             result = solve_optimal(self.airframe, track, self.config, OptimalConfig(), start=self.start_position)
             optimum = None
             if self.start_position is not None and result.converged:  # the body's optimal fitness
-                optimum = solve_optimal(self.airframe, self.track, self.config, OptimalConfig()).fitness
+                optimum = self._optimum()
         except HexsitlError as exc:  # a body that cannot hover, a track the solver refuses
             return None, f"no optimal flight: {exc}", None
         except (RuntimeError, ValueError, ArithmeticError) as exc:  # CasADi's evaluation errors (non-finite values)
             return None, f"no optimal flight: solve failed ({type(exc).__name__}: {exc})", None
         return self._reference(result, optimum)
 
+    def _optimum(self) -> int | None:
+        """The body's optimal fitness (from the track start): the cached record, else solved (and recorded)."""
+        record = cache.load_record(self.optimum_key) if self.disk else None
+        if record is None:
+            record = cache.record_of(solve_optimal(self.airframe, self.track, self.config, OptimalConfig()))
+            self._record(record)
+        return record["fitness"]
+
+    def _record(self, record: dict) -> None:
+        if self.disk:
+            cache.store_record(self.optimum_key, record, body=self.airframe.name, track=self.track.name,
+                               physics=self.physics.value)
+
     def _reference(self, result: OptimalResult, optimum: int | None):
         """The cache entry of a solve from this pilot's start; optimum: the fitness from the track
         start (None: the result's own, when it starts there)."""
+        if self.start_position is None:  # the solve from the track start is the optimal fitness's own
+            optimum = result.fitness
+            self._record(cache.record_of(result))
         if not result.converged:
             return result, f"no optimal flight ({result.status}: {result.reason})", None
         x_ref, v_ref, K = tracker.gains(result, self.airframe, self.config)
         f = result.flight()
-        optimum = result.fitness if optimum is None else optimum
         arrays = {"x_ref": x_ref, "v_ref": v_ref, "K": K, "fitness": np.int64(result.fitness or 0),
                   "optimum": np.int64(-1 if optimum is None else optimum),
                   "steady_start": np.int64(-1 if f.steady_start is None else f.steady_start),
                   "rows": np.int64(f.states.shape[0] - 1)}
         if self.disk:
-            optimal_cache.store(self.key, arrays)
+            cache.store_arrays(self.key, arrays)
         return result, None, arrays
 
     def _take(self, result, reason, arrays) -> None:

@@ -1,0 +1,100 @@
+"""The one cache of solved optima (hexsitl.optimal.cache): its key, its records and arrays, its failure modes.
+
+No solve here (the SITL optimal-pilot and report tests cache real solves): the key must change with
+every input a solve depends on and with SOLVER_VERSION, and must not change with anything else;
+records and arrays round-trip; an unreadable entry is a miss; an unwritable folder goes uncached.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+
+import numpy as np
+import pytest
+
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.dynamics import Physics, PhysicsConfig
+from hexsitl.optimal import OptimalConfig, cache
+from hexsitl.tracks import load_track
+
+
+@pytest.fixture
+def root(tmp_path, monkeypatch):
+    monkeypatch.setenv("HEXSITL_CACHE_DIR", str(tmp_path))
+    return tmp_path / "optimal"
+
+
+def test_the_key_names_every_input_of_a_solve(monkeypatch):
+    body, track = Airframe.load("hexacopter"), load_track("circle")
+    base = cache.body_key(body, track, "paper")
+    assert base == cache.body_key(body, track, PhysicsConfig(Physics.PAPER), OptimalConfig())  # same inputs
+    assert base == cache.optimum_key(body.genome.copy(), "5in", load_track("circle"), "paper")  # by value
+    assert base == cache.body_key(dataclasses.replace(body, name="renamed"), track, "paper")  # a name is no input
+    genome = np.array(body.genome, dtype=float)
+    genome[0, 0] = np.nextafter(genome[0, 0], 1.0)  # one ulp
+    moved_gate = dataclasses.replace(track, gates=(dataclasses.replace(track.gates[0], size=1.9), *track.gates[1:]))
+    others = {
+        "genome": cache.optimum_key(genome, "5in", track, "paper"),
+        "propeller": cache.optimum_key(body.genome, "7in", track, "paper"),
+        "track": cache.body_key(body, moved_gate, "paper"),
+        "physics": cache.body_key(body, track, "realistic"),
+        "dt": cache.body_key(body, track, PhysicsConfig(Physics.PAPER, dt=0.02)),
+        "settings": cache.body_key(body, track, "paper", OptimalConfig(laps=2)),
+        "start": cache.body_key(body, track, "paper", start=(0.0, 0.0, -2.0)),
+        "extra": cache.body_key(body, track, "paper", extra={"w_position": 1.0}),
+    }
+    assert base not in others.values() and len(set(others.values())) == len(others)
+    monkeypatch.setattr(cache, "SOLVER_VERSION", cache.SOLVER_VERSION + 1)
+    assert cache.body_key(body, track, "paper") != base  # a new formulation never reads an old entry
+
+
+def test_records_round_trip_and_misses(root):
+    key = "a" * 64
+    assert cache.load_record(key) is None and not root.exists()
+    path = cache.store_record(key, {"converged": True, "fitness": np.int64(105), "total_time": 1.05, "reason": None,
+                                    "ignored": 1}, body="hexacopter", track="circle", physics="paper")
+    assert path == root / f"{key}.json"
+    assert cache.load_record(key) == {"converged": True, "fitness": 105, "total_time": 1.05, "reason": None,
+                                      "body": "hexacopter", "track": "circle", "physics": "paper"}
+    cache.store_record(key, {"converged": False, "fitness": None, "total_time": float("nan"), "reason": "no hover"})
+    assert cache.load_record(key)["total_time"] is None and json.loads(path.read_text())["reason"] == "no hover"
+    path.write_text("{not json")
+    assert cache.load_record(key) is None  # unreadable: a miss, solved again
+    path.write_text(json.dumps({"fitness": 3}))
+    assert cache.load_record(key) is None  # not a record
+    assert [p.name for p in root.iterdir()] == [path.name]  # no temporary file left behind
+
+
+def test_arrays_round_trip_and_misses(root):
+    key = "b" * 64
+    arrays = {"x_ref": np.arange(12.0).reshape(3, 4), "fitness": np.int64(7)}
+    assert cache.store_arrays(key, arrays) == root / f"{key}.npz"
+    back = cache.load_arrays(key, ("x_ref", "fitness"))
+    np.testing.assert_array_equal(back["x_ref"], arrays["x_ref"])
+    assert int(back["fitness"]) == 7
+    assert cache.load_arrays(key, ("x_ref", "K")) is None  # a field it lacks (an older layout)
+    (root / f"{key}.npz").write_bytes(b"truncated")
+    assert cache.load_arrays(key, ("x_ref",)) is None
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="needs a folder this user cannot write")
+def test_an_unwritable_folder_goes_uncached(tmp_path, monkeypatch):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        monkeypatch.setenv("HEXSITL_CACHE_DIR", str(locked))
+        record = {"converged": True, "fitness": 1, "total_time": 1.0, "reason": None}
+        assert cache.store_record("c" * 64, record) is None
+        assert cache.store_arrays("c" * 64, {"x": np.zeros(2)}) is None and cache.load_record("c" * 64) is None
+    finally:
+        locked.chmod(0o700)
+
+
+def test_the_default_folder_is_the_user_cache(monkeypatch):
+    import platformdirs
+
+    monkeypatch.delenv("HEXSITL_CACHE_DIR", raising=False)
+    assert cache.cache_root() == cache.Path(platformdirs.user_cache_dir("hexsitl")) / "optimal"
