@@ -17,8 +17,6 @@ solve takes about 2 s; its undertrained network never flies here.
 from __future__ import annotations
 
 import dataclasses
-import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -318,33 +316,27 @@ def test_hx_pilot_range():
 
 
 @pytest.mark.integration
-def test_sitl_optimal_pilot_over_mavlink(pilot, from_takeoff):
-    """`hexsitl sitl --pilot optimal` raced by the pymavlink ground station (MIS_TAKEOFF_ALT set to the takeoff
-    altitude it flies, so the trajectory starts at the takeoff point): MISSION_ITEM_REACHED in 12 s from the
-    Mission command (the vehicle's first STATUSTEXT in Mission) against the optimal fitness."""
+def test_sitl_optimal_pilot_over_mavlink(pilot, from_takeoff, tmp_path):
+    """`hexsitl sitl --pilot optimal` raced by the pymavlink ground station, started with MIS_TAKEOFF_ALT at the
+    takeoff altitude it flies (its persisted parameter file), so the trajectory starts at the takeoff point:
+    MISSION_ITEM_REACHED in 12 s from the Mission command (the vehicle's first STATUSTEXT in Mission) against
+    the optimal fitness."""
     pytest.importorskip("pymavlink")
-    from hexsitl.sitl.ground_station import GroundStation, launch_vehicle, stop_vehicle
-    from hexsitl.sitl.ground_station import fly as gcs_fly
+    from hexsitl.sitl.ground_station import fly_mission
 
-    gs = GroundStation()
-    proc = launch_vehicle(PAPER_POLICY, gs.port, "--pilot", "optimal", "--no-ulog", speed="max",
-                          stderr=subprocess.DEVNULL)
-    try:
-        gs.proc, gs.deadline = proc, time.monotonic() + 120.0
-        gs.wait("the vehicle's first HEARTBEAT", "HEARTBEAT")
-        gs.set_param("MIS_TAKEOFF_ALT", TAKEOFF_ALT)
-        flight = gcs_fly(gs, pilot.track, Home(), gates=10_000, takeoff_alt=TAKEOFF_ALT, mission_s=13.0)
-    finally:
-        gs.close()
-        exit_code = stop_vehicle(proc)
+    log = tmp_path / "flight.jsonl"
+    log.with_suffix(".params.toml").write_text(f"MIS_TAKEOFF_ALT = {TAKEOFF_ALT!r}\n")
+    flight = fly_mission(PAPER_POLICY, gates=10_000, takeoff_alt=TAKEOFF_ALT, mission_s=13.0, timeout_s=120.0,
+                         pilot="optimal", log=log)
     mission, race = flight.text_time(MISSION_START), flight.text_time(RACE_START)
     assert mission is not None and race is not None, flight.texts
-    assert race - mission <= 0.02 + 1e-9  # no approach: heard in the same telemetry period
+    assert race - mission <= 0.02 + 1e-9  # no approach: heard within the same telemetry period
     assert (race, f"optimal: race start, {from_takeoff.fitness} in 12 s (optimum {pilot.fitness})") in flight.texts
     passed = flight.gates_within(mission, 12.0)
     assert passed >= 0.9 * pilot.fitness, (passed, pilot.fitness, flight.events)
     assert flight.gate_seqs[:4] == (0, 1, 2, 3)
-    assert flight.landed and flight.disarmed and exit_code == 0
+    assert flight.landed and flight.disarmed and flight.exit_code == 0
+    assert "handler errors 0" in (flight.sitl_summary or "")
 
 
 @pytest.mark.slow
