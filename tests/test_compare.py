@@ -287,7 +287,8 @@ def test_the_designs_optimal_fitness_beside_their_gates_cached_and_solved(tmp_pa
         truth = solve_optimal(Airframe.load({"q": "quadcopter"}.get(r["design"], r["design"])), track, "paper")
         assert r["optimal_fitness"] == truth.fitness and r["optimum"]["source"] == "solved"
         assert r["median_ratio"] == r["median"] / truth.fitness
-    assert "optimum" in result.output and len(list(cached.glob("*.json"))) == len(data["limits"])  # a record per design and task
+    assert "optimum" in result.output
+    assert len(list(cached.glob("*.json"))) == len(data["limits"])  # a record per design and task
     again = limit_rows(small, load_comparison(small), "cached")
     assert [r["optimal_fitness"] for r in again] == [r["optimal_fitness"] for r in data["limits"]]
     assert {r["optimum"]["source"] for r in again} == {"cache"}
