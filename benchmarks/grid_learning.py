@@ -39,6 +39,21 @@ def cells(args) -> list[Cell]:
             for track in args.tracks.split(",") for seed in args.seeds.split(",")]
 
 
+def optima(records) -> dict:
+    """(body, track, physics) -> the body's optimal fitness (None: no optimum), for every group of `records`."""
+    from hexsitl.models.airframe_io import load_airframe
+    from hexsitl.reports.optimum import OptimumCache, OptimumMode, body_optimum
+    from hexsitl.tracks import load_track
+
+    out = {}
+    for body, track, physics in sorted({(r["body"], r["track"], r["physics"]) for r in records}):
+        frame, course = load_airframe(body), load_track(track)
+        opt = body_optimum(frame.genome, frame.propeller.name, course.to_toml(), physics, OptimumCache(),
+                           OptimumMode.SOLVE, frame.name)
+        out[(body, track, physics)] = None if opt is None else opt.fitness
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--recipe", default="paper", help="recipe name(s), comma-separated")
@@ -54,10 +69,14 @@ def main(argv=None):
     ap.add_argument("--results", default="benchmarks/results/learning_grid.json")
     ap.add_argument("--runs", default="runs/grid", help="where the trained folders go")
     ap.add_argument("--table", action="store_true", help="print the results' table and exit")
+    ap.add_argument("--optimum", action="store_true",
+                    help="with --table: each group's median and worst seed as shares of the body's optimal fitness "
+                         "(hexsitl.optimal's cache; solved, one core, where not cached)")
     args = ap.parse_args(argv)
     budgets = tuple(int(b) for b in args.budgets.split(","))
     if args.table:  # --results may name several files (grids run side by side each write their own)
-        print(table([r for path in args.results.split(",") for r in load_results(path)], budgets))
+        records = [r for path in args.results.split(",") for r in load_results(path)]
+        print(table(records, budgets, optima(records) if args.optimum else None))
         return 0
     threads = args.threads if args.threads == "auto" else int(args.threads)
     done = {r["key"] for r in load_results(args.results)}

@@ -140,11 +140,15 @@ def append_result(path, record: dict) -> None:
     tmp.replace(path)
 
 
-def table(records, budgets=BUDGETS) -> str:
+def table(records, budgets=BUDGETS, optima: dict | None = None) -> str:
     """Markdown table: a row per (label, physics, track, body, seed), gates at each budget, then a
-    worst/median row per (label, physics, track, body)."""
+    worst/median row per (label, physics, track, body).
+
+    optima: (body, track, physics) -> the body's optimal fitness (None: not known); when given, the
+    worst rows end with the median and the worst seed at the last budget as shares of it."""
     head = "| recipe | track | body | seed | " + " | ".join(f"{b / 1e6:g} M" for b in budgets) \
-           + " | training: gates per 12 s, episode s |\n|" + "---|" * (5 + len(budgets)) + "\n"
+           + " | training: gates per 12 s, episode s |" + (" median, worst / optimum |" if optima is not None else "") \
+           + "\n|" + "---|" * (5 + len(budgets) + (optima is not None)) + "\n"
     rows = []
     groups: dict[tuple, list[dict]] = {}
     for r in sorted(records, key=lambda r: (r["label"], r["physics"], r["track"], r["body"], r["seed"])):
@@ -155,12 +159,19 @@ def table(records, budgets=BUDGETS) -> str:
             cells = [gates_at(r, b) for b in budgets]
             rows.append(f"| {name} | {track} | {body} | {r['seed']} | "
                         + " | ".join("" if g is None else str(g) for g in cells)
-                        + f" | {r['train_gates_per_12s']:.1f}, {r.get('train_episode_s', float('nan')):.2f} |")
+                        + f" | {r['train_gates_per_12s']:.1f}, {r.get('train_episode_s', float('nan')):.2f} |"
+                        + ("" if optima is None else " |"))
         ratios = [worst_over_median([gates_at(r, b) for r in rs]) for b in budgets]
         worst = [min((g for g in (gates_at(r, b) for r in rs) if g is not None), default=None) for b in budgets]
+        share = ""
+        if optima is not None:
+            best = optima.get((body, track, physics))
+            last = [g for g in (gates_at(r, budgets[-1]) for r in rs) if g is not None]
+            share = " - |" if not best or not last else \
+                f" {100 * float(statistics.median(last)) / best:.0f} %, {100 * min(last) / best:.0f} % of {best} |"
         rows.append(f"| {name} | {track} | {body} | worst (worst/median) | "
                     + " | ".join("" if w is None else f"**{w}** ({'-' if q is None else f'{q:.2f}'})"
-                                 for w, q in zip(worst, ratios)) + " | |")
+                                 for w, q in zip(worst, ratios)) + " | |" + share)
     return head + "\n".join(rows)
 
 
