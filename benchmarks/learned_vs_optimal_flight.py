@@ -31,6 +31,7 @@ flights coloured by speed, with their height and speed over time.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import time
@@ -42,10 +43,12 @@ import numpy as np
 from hexsitl.actions import ACTION_RANGE, actions_to_commands, commands_to_actions
 from hexsitl.env.config import CrashReason
 from hexsitl.env.factory import make_core, resolve_inputs
+from hexsitl.learning import artifacts as art
+from hexsitl.learning.config import TrainConfig
 from hexsitl.learning.evaluate import evaluation_config, load_policy
 from hexsitl.models.dynamics import Physics, PhysicsConfig
 from hexsitl.observation import observe
-from hexsitl.optimal import solve_optimal
+from hexsitl.optimal import OptimalConfig, solve_optimal
 from hexsitl.optimal.result import tilt
 from hexsitl.optimal.step import to_command
 from hexsitl.optimal.tracker import gains
@@ -150,6 +153,8 @@ def flight_measures(f: EnvFlight, track, physics: PhysicsConfig, gamma: float) -
     for i, k in enumerate(f.passes):
         gi = i % G
         p = f.states[k + 1, 0:3]
+        if not np.all(np.isfinite(p)):  # passed on the episode's last step: the state after it is not kept
+            continue
         rel = p - track.gate_positions[gi]
         n = track.gate_normals[gi]
         inplane = rel - np.dot(rel, n) * n
@@ -265,12 +270,29 @@ class Policy:
     def body_track_physics(self, track_override):
         if self.onnx:
             return self.inner.airframe, track_override or self.inner.track, self.inner.physics_config
-        from hexsitl.learning import artifacts as art
-        from hexsitl.learning.config import TrainConfig
-
         cfg = TrainConfig.load(self.path / art.CONFIG)
         af, tr = resolve_inputs(str(self.path / art.AIRFRAME), track_override or str(self.path / art.TRACK))
         return af, tr, PhysicsConfig(cfg.physics) if isinstance(cfg.physics, str) else cfg.physics
+
+
+def training_episodes(run_dir: Path, last_steps: float = 1e6) -> dict | None:
+    """The training's own (noisy) episodes over its last `last_steps` env steps, from its episodes.csv."""
+    path = run_dir / art.EPISODES
+    if not path.is_file():
+        return None
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    end = max(float(r["step"]) for r in rows)
+    rows = [r for r in rows if float(r["step"]) > end - last_steps]
+    length = np.array([float(r["length"]) for r in rows])
+    gates = np.array([float(r["gates"]) for r in rows])
+    laps = np.array([float(r["lap_time"]) for r in rows if r["lap_time"]])
+    oob = sum(r["crash"] == "out_of_bounds" for r in rows)
+    return {"episodes": len(rows), "steps_from": int(end - last_steps),
+            "out_of_bounds_share": round(oob / len(rows), 3),
+            "gates_per_12s": round(float(gates.sum() / length.sum() * 1200), 1),
+            "mean_length_steps": round(float(length.mean()), 1),
+            "lap_time_median": round(float(np.median(laps)), 3) if laps.size else None}
 
 
 def policy_controller(pol: Policy, rng=None):
@@ -427,6 +449,27 @@ def noise_runs(pol: Policy, x_ref, v_ref, K, airframe, track, physics, seeds: in
     return out
 
 
+def margin_sweep(airframe, track, physics: PhysicsConfig, margins, gamma: float) -> list[dict]:
+    """The optimum solved with each gate margin (the crossing that far inside the opening), flown by its tracker:
+    the family of fastest lines from the gates' edges towards their centres, each with its gates and paper reward."""
+    rows = []
+    for m in margins:
+        c0 = time.process_time()
+        res = solve_optimal(airframe, track, physics, OptimalConfig(gate_margin=float(m)))
+        cpu = time.process_time() - c0
+        row = {"gate_margin": float(m), "converged": bool(res.converged), "fitness": res.fitness,
+               "solve_cpu_s": round(cpu, 1)}
+        if res.converged:
+            x_ref, v_ref, K = gains(res, airframe, physics)
+            f = fly_env(tracker_controller(x_ref, v_ref, K, physics), airframe, track, physics)
+            fm = flight_measures(f, track, physics, gamma)
+            row.update({k: fm[k] for k in ("gates", "end", "steady_lap_time", "steady_lap_path", "speed_mean",
+                                           "acc_mean", "tilt_median_deg", "gate_offset_median", "return",
+                                           "return_discounted", "progress_per_gate", "rate_penalty_sum")})
+        rows.append(row)
+    return rows
+
+
 def plot(path: Path, flights: dict, track, dt: float) -> None:
     import matplotlib  # lazy: plotting only
 
@@ -515,6 +558,8 @@ def main() -> None:
     ap.add_argument("--physics", default="paper", help="without --policy: paper | realistic")
     ap.add_argument("--noise-seeds", type=int, default=8)
     ap.add_argument("--noise-scales", default="0.25,0.5,1", help="tracker noise as multiples of the policy's std")
+    ap.add_argument("--margins", default="",
+                    help="also solve the optimum with these gate margins (m, comma-separated) and fly each")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--png", type=Path, default=None)
     args = ap.parse_args()
@@ -561,6 +606,7 @@ def main() -> None:
             scales = [float(s) for s in args.noise_scales.split(",")]
             entry["noise"] = noise_runs(pol, x_ref, v_ref, K, airframe, track, physics, args.noise_seeds, scales)
         if not pol.onnx:
+            entry["training_episodes"] = training_episodes(pol.path)
             nm = pol.inner.norm
             entry["aliasing_policy_norm"] = aliasing(opt, track, physics, (nm.mean, np.sqrt(nm.var + nm.eps)))
         report["policies"][name] = entry
@@ -583,11 +629,23 @@ def main() -> None:
         if "noise_compression" in e:
             print(f"{name}: its commands flown (mean) vs expected in training (noise, clip): "
                   f"{json.dumps(e['noise_compression'])}")
+        if e.get("training_episodes"):
+            print(f"{name}: its training episodes (noisy, training starts and box): "
+                  f"{json.dumps(e['training_episodes'])}")
         if "noise" in e:
             print(f"{name}: noise: {json.dumps(e['noise'])}")
         if "aliasing_policy_norm" in e:
             print(f"{name}: aliasing in the policy's normalisation: {json.dumps(e['aliasing_policy_norm'])}")
     print(f"\naliasing (optimal commands vs observations, the flight's own spread): {json.dumps(report['aliasing'])}")
+    if args.margins:
+        margins = [float(m) for m in args.margins.split(",")]
+        report["margin_sweep"] = margin_sweep(airframe, track, physics, margins, gamma)
+        cols = ["gate_margin", "fitness", "gates", "steady_lap_time", "steady_lap_path", "speed_mean", "acc_mean",
+                "gate_offset_median", "return", "return_discounted", "progress_per_gate", "rate_penalty_sum"]
+        print("\nthe optimum with the crossings further inside the gates (each flown by its tracker):")
+        print("| " + " | ".join(cols) + " |\n" + "|---" * len(cols) + "|")
+        for row in report["margin_sweep"]:
+            print("| " + " | ".join(str(row.get(c, "")) for c in cols) + " |")
     if args.json:
         args.json.write_text(json.dumps(report, indent=1) + "\n")
         print(f"wrote {args.json}")
