@@ -66,7 +66,8 @@ PAPER = _recipe("paper", "the paper's network, reward and training starts, hexsi
 })
 
 #: the candidate improvements (docs/learning.md, "Recipes", lists each difference and why)
-RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts, the fitness box, 4x the updates, keep-best", {
+RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts, the fitness box, "
+               "4x the updates, keep-best", {
     **PAPER.settings,
     # a quarter of the episodes start where the fitness flight starts, exactly (at rest, level)
     "rest_start": 0.25,
