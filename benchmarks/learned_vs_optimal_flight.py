@@ -449,9 +449,11 @@ def noise_runs(pol: Policy, x_ref, v_ref, K, airframe, track, physics, seeds: in
     return out
 
 
-def margin_sweep(airframe, track, physics: PhysicsConfig, margins, gamma: float) -> list[dict]:
+def margin_sweep(airframe, track, physics: PhysicsConfig, margins, gamma: float, noise_std=None,
+                 seeds: int = 0) -> list[dict]:
     """The optimum solved with each gate margin (the crossing that far inside the opening), flown by its tracker:
-    the family of fastest lines from the gates' edges towards their centres, each with its gates and paper reward."""
+    the family of fastest lines from the gates' edges towards their centres, each with its gates and paper reward;
+    with `noise_std` (n,) also flown `seeds` times with that Gaussian action noise (gates, out-of-bounds ends)."""
     rows = []
     for m in margins:
         c0 = time.process_time()
@@ -466,6 +468,11 @@ def margin_sweep(airframe, track, physics: PhysicsConfig, margins, gamma: float)
             row.update({k: fm[k] for k in ("gates", "end", "steady_lap_time", "steady_lap_path", "speed_mean",
                                            "acc_mean", "tilt_median_deg", "gate_offset_median", "return",
                                            "return_discounted", "progress_per_gate", "rate_penalty_sum")})
+            if noise_std is not None and seeds > 0:
+                runs = [fly_env(tracker_controller(x_ref, v_ref, K, physics, noise_std, np.random.default_rng(k)),
+                                airframe, track, physics) for k in range(seeds)]
+                row["noisy_gates_median"] = float(np.median([len(r.passes) for r in runs]))
+                row["noisy_out_of_bounds"] = sum(r.end == "out_of_bounds" for r in runs)
         rows.append(row)
     return rows
 
@@ -560,6 +567,8 @@ def main() -> None:
     ap.add_argument("--noise-scales", default="0.25,0.5,1", help="tracker noise as multiples of the policy's std")
     ap.add_argument("--margins", default="",
                     help="also solve the optimum with these gate margins (m, comma-separated) and fly each")
+    ap.add_argument("--sweep-noise", type=float, default=0.25,
+                    help="the margin sweep's lines are also flown with this multiple of the first SB3 policy's noise")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--png", type=Path, default=None)
     args = ap.parse_args()
@@ -639,9 +648,13 @@ def main() -> None:
     print(f"\naliasing (optimal commands vs observations, the flight's own spread): {json.dumps(report['aliasing'])}")
     if args.margins:
         margins = [float(m) for m in args.margins.split(",")]
-        report["margin_sweep"] = margin_sweep(airframe, track, physics, margins, gamma)
+        noisy = next((p for p in pols if p.log_std is not None), None)
+        std = None if noisy is None else args.sweep_noise * np.exp(noisy.log_std)
+        report["margin_sweep"] = margin_sweep(airframe, track, physics, margins, gamma, std, args.noise_seeds)
+        report["margin_sweep_noise_std"] = None if std is None else [round(float(x), 3) for x in std]
         cols = ["gate_margin", "fitness", "gates", "steady_lap_time", "steady_lap_path", "speed_mean", "acc_mean",
-                "gate_offset_median", "return", "return_discounted", "progress_per_gate", "rate_penalty_sum"]
+                "gate_offset_median", "return", "return_discounted", "progress_per_gate", "rate_penalty_sum",
+                "noisy_gates_median", "noisy_out_of_bounds"]
         print("\nthe optimum with the crossings further inside the gates (each flown by its tracker):")
         print("| " + " | ".join(cols) + " |\n" + "|---" * len(cols) + "|")
         for row in report["margin_sweep"]:
