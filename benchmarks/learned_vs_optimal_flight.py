@@ -17,9 +17,13 @@ return discounted with the training's gamma).
 Then the probes (the candidate explanations):
 - `probe`: the policy's mean action in the optimal flight's own states (its observations), against
   the optimal commands (collective command, per-rotor error, saturation of the raw network output);
-- `noise`: the tracker flown with the policy's training noise (Gaussian on the action, std
-  exp(log_std), clipped to [-1, 1] as SB3 clips before the env) and the policy itself flown
-  stochastically, `--noise-seeds` seeds each (SB3 folders only: an .onnx has no log_std);
+- `noise`: the tracker (re-synchronised to the nearest reference sample, `tracker_controller`)
+  flown with the policy's training noise (Gaussian on the action, std exp(log_std), clipped to
+  [-1, 1] as SB3 clips before the env) and the policy itself flown stochastically,
+  `--noise-seeds` seeds each (SB3 folders only: an .onnx has no log_std); with `--margins`, each
+  line of the sweep too (`--sweep-noise` scales);
+- `margins`: the optimum re-solved with the crossings further inside the gates (the fastest
+  line at each margin, from the edges towards the centres), each flown by its tracker;
 - `aliasing`: whether the optimal commands are a function of the 16 observations (nearest
   neighbour in normalised observation space on the optimal flight's steady laps, at least 5 steps
   apart in time, against the commands' own spread).
@@ -305,10 +309,21 @@ def policy_controller(pol: Policy, rng=None):
     return ctl
 
 
-def tracker_controller(x_ref, v_ref, K, physics: PhysicsConfig, noise_std=None, rng=None):
+def tracker_controller(x_ref, v_ref, K, physics: PhysicsConfig, noise_std=None, rng=None, resync: bool = False):
+    """The optimum's tracker (v = v_ref_k - K_k (x - x_ref_k), clipped) as a controller, with Gaussian action noise
+    of std `noise_std` (n,) when given. resync: the reference sample k is not the clock's but the nearest one
+    (position, plus 0.05 s times velocity) among the 3 before to 8 after the last one used, so that noise
+    that delays or advances the body does not pull it back to the clock (the noise probes use it)."""
     paper = physics.physics is Physics.PAPER
+    last = {"k": -1}
 
     def ctl(k, state, obs):
+        if resync:
+            lo, hi = max(last["k"] - 2, 0), min(last["k"] + 9, len(v_ref) - 1)
+            d = (np.linalg.norm(x_ref[lo:hi + 1, 0:3] - state[0:3], axis=1)
+                 + 0.05 * np.linalg.norm(x_ref[lo:hi + 1, 3:6] - state[3:6], axis=1))
+            k = lo + int(np.argmin(d))
+            last["k"] = k
         err = state - x_ref[k]
         if paper:
             err[6:9] = (err[6:9] + np.pi) % (2 * np.pi) - np.pi
@@ -437,7 +452,7 @@ def noise_runs(pol: Policy, x_ref, v_ref, K, airframe, track, physics, seeds: in
         res = []
         for seed in range(seeds):
             rng = np.random.default_rng(seed)
-            f = fly_env(tracker_controller(x_ref, v_ref, K, physics, s * np.exp(pol.log_std), rng),
+            f = fly_env(tracker_controller(x_ref, v_ref, K, physics, s * np.exp(pol.log_std), rng, resync=True),
                         airframe, track, physics)
             res.append((len(f.passes), f.end, round(len(f.commands) * physics.dt, 2)))
         out[f"tracker_x{s:g}"] = _runs(res)
@@ -450,10 +465,11 @@ def noise_runs(pol: Policy, x_ref, v_ref, K, airframe, track, physics, seeds: in
 
 
 def margin_sweep(airframe, track, physics: PhysicsConfig, margins, gamma: float, noise_std=None,
-                 seeds: int = 0) -> list[dict]:
+                 seeds: int = 0, noise_scales=()) -> list[dict]:
     """The optimum solved with each gate margin (the crossing that far inside the opening), flown by its tracker:
     the family of fastest lines from the gates' edges towards their centres, each with its gates and paper reward;
-    with `noise_std` (n,) also flown `seeds` times with that Gaussian action noise (gates, out-of-bounds ends)."""
+    with `noise_std` (n,) also flown `seeds` times by the re-synchronised tracker with that Gaussian action noise
+    times each of `noise_scales` (median gates, out-of-bounds ends)."""
     rows = []
     for m in margins:
         c0 = time.process_time()
@@ -468,11 +484,12 @@ def margin_sweep(airframe, track, physics: PhysicsConfig, margins, gamma: float,
             row.update({k: fm[k] for k in ("gates", "end", "steady_lap_time", "steady_lap_path", "speed_mean",
                                            "acc_mean", "tilt_median_deg", "gate_offset_median", "return",
                                            "return_discounted", "progress_per_gate", "rate_penalty_sum")})
-            if noise_std is not None and seeds > 0:
-                runs = [fly_env(tracker_controller(x_ref, v_ref, K, physics, noise_std, np.random.default_rng(k)),
+            for scale in (noise_scales if noise_std is not None and seeds > 0 else ()):
+                runs = [fly_env(tracker_controller(x_ref, v_ref, K, physics, scale * noise_std,
+                                                   np.random.default_rng(k), resync=True),
                                 airframe, track, physics) for k in range(seeds)]
-                row["noisy_gates_median"] = float(np.median([len(r.passes) for r in runs]))
-                row["noisy_out_of_bounds"] = sum(r.end == "out_of_bounds" for r in runs)
+                row[f"noisy_x{scale:g}_gates_median"] = float(np.median([len(r.passes) for r in runs]))
+                row[f"noisy_x{scale:g}_out_of_bounds"] = sum(r.end == "out_of_bounds" for r in runs)
         rows.append(row)
     return rows
 
@@ -567,8 +584,8 @@ def main() -> None:
     ap.add_argument("--noise-scales", default="0.25,0.5,1", help="tracker noise as multiples of the policy's std")
     ap.add_argument("--margins", default="",
                     help="also solve the optimum with these gate margins (m, comma-separated) and fly each")
-    ap.add_argument("--sweep-noise", type=float, default=0.25,
-                    help="the margin sweep's lines are also flown with this multiple of the first SB3 policy's noise")
+    ap.add_argument("--sweep-noise", default="0.25,0.5",
+                    help="the margin sweep's lines are also flown with these multiples of the first SB3 policy's noise")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--png", type=Path, default=None)
     args = ap.parse_args()
@@ -649,12 +666,15 @@ def main() -> None:
     if args.margins:
         margins = [float(m) for m in args.margins.split(",")]
         noisy = next((p for p in pols if p.log_std is not None), None)
-        std = None if noisy is None else args.sweep_noise * np.exp(noisy.log_std)
-        report["margin_sweep"] = margin_sweep(airframe, track, physics, margins, gamma, std, args.noise_seeds)
+        std = None if noisy is None else np.exp(noisy.log_std)
+        sweep_scales = [float(x) for x in args.sweep_noise.split(",")]
+        report["margin_sweep"] = margin_sweep(airframe, track, physics, margins, gamma, std, args.noise_seeds,
+                                              sweep_scales)
         report["margin_sweep_noise_std"] = None if std is None else [round(float(x), 3) for x in std]
         cols = ["gate_margin", "fitness", "gates", "steady_lap_time", "steady_lap_path", "speed_mean", "acc_mean",
-                "gate_offset_median", "return", "return_discounted", "progress_per_gate", "rate_penalty_sum",
-                "noisy_gates_median", "noisy_out_of_bounds"]
+                "gate_offset_median", "return", "return_discounted", "progress_per_gate", "rate_penalty_sum"]
+        if std is not None:
+            cols += [f"noisy_x{x:g}_{k}" for x in sweep_scales for k in ("gates_median", "out_of_bounds")]
         print("\nthe optimum with the crossings further inside the gates (each flown by its tracker):")
         print("| " + " | ".join(cols) + " |\n" + "|---" * len(cols) + "|")
         for row in report["margin_sweep"]:
