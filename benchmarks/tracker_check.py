@@ -12,6 +12,9 @@ pickled under --cache, so a rerun skips the solve) and flies, in the racing env 
 - tracker: the closed-loop tracker (`tracker.track_flight`): gates, end reason, and its diagnostics
   (largest position error from the reference, share of steps with a command clipped to [0, 1]); ref_sat is
   the share of the solved commands within 1e-6 of 0 or 1.
+- crossing margins: the smallest distance of a crossing's steps from the gate plane, and how many
+  crossings have the step before or after outside the opening (a step early or late loses the gate);
+- with --noise S: the tracker with Gaussian noise of std S on every command (seeded).
 One line per (body, track); the summary counts the bodies at >= 95 % of the optimal fitness.
 """
 
@@ -69,7 +72,50 @@ def open_loop(commands, reference, airframe, track, physics):
     return int(core.gates[0]), "end", leave
 
 
-def check(label, body, track, cache: Path) -> dict:
+def crossing_margins(result, track) -> tuple[float, int]:
+    """(smallest distance (m) of a crossing's two steps from the gate plane, crossings whose step before
+    or after is outside the gate's opening): how far the solved flight's gate passes are from the env
+    rule's edges. A tracker that is that far off along the normal crosses a step early or late, and
+    then the opening test is made at that step's position."""
+    f = result.flight()
+    p, gates = f.states[:, 0:3], track.gate_positions
+    normals, half = track.gate_normals, track.gate_sizes / 2
+    near, edge = np.inf, 0
+    for i, k in enumerate(f.crossings):
+        g = i % gates.shape[0]
+        s_before, s_after = np.dot(p[k - 1] - gates[g], normals[g]), np.dot(p[k] - gates[g], normals[g])
+        near = min(near, -s_before, s_after)
+        for j in (k - 1, k + 1):
+            if 0 <= j < p.shape[0] and not np.all(np.abs(p[j] - gates[g]) < half[g]):
+                edge += 1
+                break
+    return float(near), edge
+
+
+def noisy_tracker(result, airframe, track, physics, sigma: float, seed: int = 0) -> tuple[int, str]:
+    """(gates, end) of the tracker with Gaussian noise of std sigma added to every command U (clipped to
+    [0, 1]): how much disturbance the tracked flight tolerates."""
+    from hexsitl.actions import commands_to_actions
+    from hexsitl.env.config import CrashReason
+    from hexsitl.env.factory import make_core
+    from hexsitl.optimal.plan import fitness_env
+    from hexsitl.optimal.tracker import gains
+
+    x_ref, v_ref, K = gains(result, airframe, physics)
+    rng = np.random.default_rng(seed)
+    core = make_core(airframe, track, fitness_env(physics), n_envs=1, seed=0, backend="numpy")
+    core.reset(0)
+    for k in range(v_ref.shape[0]):
+        err = core.states[0] - x_ref[k]
+        err[6:9] = (err[6:9] + np.pi) % (2 * np.pi) - np.pi  # paper physics' Euler angles
+        u = np.clip(np.clip(v_ref[k] - K[k] @ err, 0, 1) + sigma * rng.standard_normal(v_ref.shape[1]), 0, 1)
+        out = core.step(commands_to_actions(u[None]))
+        if out.done_idx.size:
+            return int(out.ep_gates[0]), CrashReason(int(out.ep_crash[0])).name.lower()
+    return int(core.gates[0]), "running"
+
+
+def check(label, body, track, cache: Path, noise: float = 0.0) -> dict:
     from hexsitl.models.dynamics import PhysicsConfig
     from hexsitl.optimal import tracker
     from hexsitl.optimal.gates import tile_steady
@@ -91,6 +137,10 @@ def check(label, body, track, cache: Path) -> dict:
                 "tracker_pos_err": float(f"{flown.position_error().max():.2g}"),
                 "tracker_clipped": round(float(flown.clipped.mean()), 3)})
     row["ok"] = bool(r.fitness and flown.gates >= 0.95 * r.fitness)
+    near, edge = crossing_margins(r, track)
+    row["crossing_plane_m"], row["crossings_at_edge"] = float(f"{near:.2g}"), edge
+    if noise > 0:
+        row["noisy_gates"], row["noisy_end"] = noisy_tracker(r, body, track, phys, noise)
     return row
 
 
@@ -101,6 +151,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", default="", help="comma-separated body labels (default: all)")
     ap.add_argument("--cache", default="build/tracker_check")
+    ap.add_argument("--noise", type=float, default=0.0,
+                    help="also fly the tracker with this std of Gaussian noise on every command U")
     args = ap.parse_args(argv)
     from bench_optimal import bodies
 
@@ -114,11 +166,13 @@ def main(argv=None):
         track = Track.load(name)
         rows = []
         for label, body in todo:
-            row = check(label, body, track, cache)
+            row = check(label, body, track, cache, args.noise)
             rows.append(row)
             print("  ".join(f"{k}={v}" for k, v in row.items()), flush=True)
         ok = sum(1 for r in rows if r.get("ok"))
-        print(f"{name}: tracker >= 95 % of the optimal fitness in {ok}/{len(rows)}", flush=True)
+        noisy = sum(1 for r in rows if r.get("fitness") and r.get("noisy_gates", -1) >= 0.95 * r["fitness"])
+        print(f"{name}: tracker >= 95 % of the optimal fitness in {ok}/{len(rows)}"
+              + (f"; with command noise {args.noise}: {noisy}/{len(rows)}" if args.noise > 0 else ""), flush=True)
 
 
 if __name__ == "__main__":
