@@ -171,7 +171,8 @@ def main(argv=None):
             print("  ".join(f"{k}={v}" for k, v in row.items()), flush=True)
         ok = sum(1 for r in rows if r.get("ok"))
         noisy = sum(1 for r in rows if r.get("fitness") and r.get("noisy_gates", -1) >= 0.95 * r["fitness"])
-        print(f"{name}: tracker >= 95 % of the optimal fitness in {ok}/{len(rows)}"
+        solved = sum(1 for r in rows if r.get("fitness") is not None)
+        print(f"{name}: tracker >= 95 % of the optimal fitness in {ok}/{len(rows)} ({solved} solved)"
               + (f"; with command noise {args.noise}: {noisy}/{len(rows)}" if args.noise > 0 else ""), flush=True)
 
 
