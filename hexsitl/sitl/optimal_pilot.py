@@ -45,7 +45,7 @@ TRACK_LOST = 1.0
 START_MARGIN = 0.5
 #: the arrays of a cached reference; ARRAYS_FORMAT is bumped when they change meaning
 ARRAY_FIELDS = ("x_ref", "v_ref", "K", "fitness", "optimum", "steady_start", "rows")
-ARRAYS_FORMAT = 2
+ARRAYS_FORMAT = 3
 #: m: a trajectory from the takeoff point is solved in the track's box shrunk by this much (the
 #: optimum hugs the box where that pays: from circle's takeoff point it climbs to the ceiling, and
 #: a tracker millimetres off the reference would leave the mission area there); the track start's
