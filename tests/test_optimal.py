@@ -98,36 +98,6 @@ def test_unconverged_solve_has_no_fitness(hexacopter, circle):
     assert r.status == "Maximum_Iterations_Exceeded" and "Maximum_Iterations_Exceeded" in r.reason
 
 
-def test_grid_recovery_re_solves_with_a_one_step_lookahead_first(paper_circle, hexacopter, circle, monkeypatch):
-    import hexsitl.optimal.solve as solve
-    from hexsitl.optimal.problem import free_time_problem
-
-    # the lookahead twin of the free-time NLP: 3 more constraints per crossing, p + dt v inside the
-    # opening (gate_margin inside its edges), the rest identical
-    plan_args = (circle, PAPER, 6, hexacopter.propeller.omega_max)
-    intervals = paper_circle.warm[3]
-    from hexsitl.optimal.plan import make_plan
-
-    plan = make_plan(circle, OptimalConfig())
-    base = free_time_problem(*plan_args, plan, intervals, OptimalConfig())
-    ahead = free_time_problem(*plan_args, plan, intervals, OptimalConfig(), lookahead=True)
-    extra = ahead.lbg.size - base.lbg.size
-    assert extra == 3 * plan.n_segments
-    half = circle.gate_sizes[0] / 2 - OptimalConfig().gate_margin
-    lo, hi = ahead.lbg[-extra - base.nodes.nx:-base.nodes.nx], ahead.ubg[-extra - base.nodes.nx:-base.nodes.nx]
-    np.testing.assert_allclose(lo, -half)
-    np.testing.assert_allclose(hi, half)
-    # every grid try with the short iteration limit fails: the chain runs the lookahead re-solve first,
-    # then the gate-margin re-solve, whose last try (full limits) converges
-    monkeypatch.setattr(solve, "GRID_TRY_ITER", 1)
-    r = solve_optimal(hexacopter, circle, PAPER)
-    names = [s.name for s in r.stages]
-    assert names[2:5] == ["simulator grid (+0 % time)", "simulator grid (+2 % time)",
-                          "minimum time (one-step lookahead)"]
-    assert r.stages[4].acceptable and "one-step lookahead" in names[5]
-    assert r.converged and "gate margin" in names[-1]
-
-
 def test_refuses_a_body_that_cannot_hover(circle):
     with pytest.raises(HoverError, match="cannot hover"):
         solve_optimal(Airframe.standard(3), circle, PAPER)

@@ -8,9 +8,7 @@ simulator takes it), the objective weights (time, effort) and the effort's refer
 
 Constraints: the dynamics; at each segment's last node the gate plane (n . (p - g) = 0), a
 forward crossing (n . v >= 0) and the opening (|p - g| < size/2 - margin on every axis, as
-variable bounds); the periodic steady lap (its last state equals its first). The lookahead twin
-(`lookahead=True`, the grid stage's first recovery) also keeps each crossing's one-step
-extrapolation p + dt v inside the opening (dt the simulator's step). The start state,
+variable bounds); the periodic steady lap (its last state equals its first). The start state,
 the track's bounds, the tilt and rate bounds and the command range are variable bounds (lbx/ubx).
 The same NLP serves both stages: fixed slow times (lbx = ubx on H) with minimum effort, then
 free times with minimum time.
@@ -91,7 +89,7 @@ class FreeTimeProblem:
     """
 
     def __init__(self, track, physics: PhysicsConfig, n_rotors: int, omega_max: float, plan: Plan,
-                 intervals: tuple[int, ...], config: OptimalConfig, lookahead: bool = False):
+                 intervals: tuple[int, ...], config: OptimalConfig):
         start = time.perf_counter()
         self.track, self.physics, self.n, self.plan, self.config = track, physics, n_rotors, plan, config
         nx = state_size(physics.physics, n_rotors)
@@ -119,13 +117,6 @@ class FreeTimeProblem:
             g += [ca.dot(nrm, X[0:3, j] - ca.DM(gates[gate])), ca.dot(nrm, X[3:6, j]) / 5.0]
             lbg += [np.zeros(1), np.zeros(1)]
             ubg += [np.zeros(1), np.full(1, np.inf)]
-        if lookahead:  # each crossing's one-step extrapolation p + dt v inside its opening too
-            for k, gate in enumerate(plan.gates):
-                j = int(nm.ends[k])
-                half = track.gate_sizes[gate] / 2 - config.gate_margin
-                g.append(X[0:3, j] + physics.dt * X[3:6, j] - ca.DM(gates[gate]))
-                lbg.append(np.full(3, -half))
-                ubg.append(np.full(3, half))
         if nm.steady_start is not None:
             g.append(Xs[:, nm.M] - Xs[:, nm.steady_start])
             lbg.append(np.zeros(nx))
@@ -187,9 +178,9 @@ class FreeTimeProblem:
 
 @cache
 def free_time_problem(track, physics: PhysicsConfig, n_rotors: int, omega_max: float, plan: Plan,
-                      intervals: tuple[int, ...], config: OptimalConfig, lookahead: bool = False) -> FreeTimeProblem:
+                      intervals: tuple[int, ...], config: OptimalConfig) -> FreeTimeProblem:
     """The cached FreeTimeProblem (tracks and configs are frozen, so they key the cache)."""
-    return FreeTimeProblem(track, physics, n_rotors, omega_max, plan, intervals, config, lookahead)
+    return FreeTimeProblem(track, physics, n_rotors, omega_max, plan, intervals, config)
 
 
 def is_paper(physics: PhysicsConfig) -> bool:

@@ -8,12 +8,10 @@
    acceptable of these solves is kept);
 3. (config.grid) the flight moved onto the simulator's dt grid, each gate crossing rounded up
    to a whole step, and re-solved with the simulator's own discrete step. When the rounding
-   leaves it infeasible (or it does not converge within GRID_TRY_ITER iterations): with 2 % more
-   time; then stage 2 is re-solved from its own solution with a one-step lookahead (each
-   crossing's p + dt v inside its opening too: the grid crosses up to one step later, at the
-   flight's speed) and the grid retried at +0 and +2 %; then stage 2 is re-solved with each
-   crossing RECOVERY_MARGIN further inside its opening (room for the step past the plane that the
-   grid flies; it costs time: 19 % on a slalom body) and the grid stage retried from that, at +0 %
+   leaves it infeasible (or it does not converge within GRID_TRY_ITER iterations): with 2 % and
+   5 % more time; then stage 2 is re-solved from its own solution with each crossing
+   RECOVERY_MARGIN further inside its opening (room for the step past the plane that the grid
+   flies; it costs time: 19 % on a slalom body) and the grid stage retried from that, at +0 %
    and then +5 % time (the last try with IPOPT's full limits).
 Each stage is bounded by IPOPT's iteration and CPU-time limits. A flight is converged when its
 final stage ends in Solve_Succeeded and the stages before it at least at IPOPT's acceptable
@@ -58,9 +56,9 @@ SLOW_RETRIES = 2
 #: IPOPT iterations of a grid-stage try that a retry follows (a feasible rounding converged in at most
 #: 56 iterations over 32 benchmark solves; an infeasible one took 137-744 to be detected)
 GRID_TRY_ITER = 100
-#: extra time of the grid stage's tries before each recovery (2 % more converged in 17-46 iterations
-#: wherever the rounding left the grid infeasible on circle, figure8 and shuttlerun)
-GRID_SLACK = (0.0, 0.02)
+#: extra time of the grid stage's first tries (2 % more converged in 17-46 iterations wherever the
+#: rounding left the grid infeasible on circle, figure8 and shuttlerun; 5 % in 46 on a slalom body)
+GRID_SLACK = (0.0, 0.02, 0.05)
 #: (m) extra gate margin of the recovery's stage-2 re-solve
 RECOVERY_MARGIN = 0.25
 #: extra time of the grid stage's last try
@@ -132,22 +130,21 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     stages: list[Stage] = []
     common = {"lbg": prob.lbg, "ubg": prob.ubg}
 
-    def minimum_time(w0, margin=None, label="minimum time", problem=prob):
-        """Stage 2 (on `problem`: the free-time NLP, or its lookahead twin); a solve that ends with a segment
-        at the interval's upper bound (a slow stationary point that long intervals admit, seen in realistic
-        physics) is resumed with the bound halved."""
+    def minimum_time(w0, margin=None, label="minimum time"):
+        """Stage 2; a solve that ends with a segment at the interval's upper bound (a slow stationary
+        point that long intervals admit, seen in realistic physics) is resumed with the bound halved."""
         h_hi, best = h_max, None
         for retry in range(1 + SLOW_RETRIES):
-            lbx, ubx = problem.bounds(x0, MIN_INTERVAL, h_hi, margin)
-            par = problem.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
+            lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_hi, margin)
+            par = prob.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
             name = label if retry == 0 else f"{label} (intervals <= {0.5 ** retry:g} x)"
-            stage, w = _run(problem.solver, name, x0=w0, p=par, lbx=lbx, ubx=ubx, lbg=problem.lbg, ubg=problem.ubg)
+            stage, w = _run(prob.solver, name, x0=w0, p=par, lbx=lbx, ubx=ubx, **common)
             stages.append(stage)
             if not stage.acceptable:
                 break
             if best is None or _time(w) < _time(best[1]) * (1 - 1e-6):
                 best = (stage, w)
-            if np.all(problem.scale_out(w)[2] < h_hi * (1 - 1e-3)):
+            if np.all(prob.scale_out(w)[2] < h_hi * (1 - 1e-3)):
                 break
             w0, h_hi = w, h_hi / 2
         return best if best is not None else (stage, w)
@@ -192,20 +189,6 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
         build += grid.build_seconds
         if stage.succeeded:
             break
-    if not stage.succeeded:
-        build_start = time.perf_counter()
-        ahead = free_time_problem(track, physics, n, wmax, plan, intervals, config, lookahead=True)
-        build += time.perf_counter() - build_start
-        a_stage, wa = minimum_time(w, None, "minimum time (one-step lookahead)", ahead)
-        if a_stage.acceptable:
-            Xa, Va, Ha = prob.scale_out(wa)
-            for slack in GRID_SLACK:
-                stage, grid, wg = on_grid(Xa, Va, Ha, slack, grid_config, ", one-step lookahead")
-                build += grid.build_seconds
-                if stage.succeeded:
-                    Xf, Vf, Hf, w = Xa, Va, Ha, wa
-                    warm_data = (Xf, Vf, Hf, intervals)
-                    break
     if not stage.succeeded:
         margin = config.gate_margin + RECOVERY_MARGIN
         m_stage, wm = minimum_time(w, margin, f"minimum time (gate margin {margin:g} m)")
