@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-POLICY = ROOT / "docs/lab/data/hexacopter_circle_paper_51gates.onnx"
+POLICY = ROOT / "tests/fixtures/hexacopter_circle_paper_51gates.onnx"
 
 
 @pytest.fixture(scope="module")
