@@ -155,8 +155,9 @@ class _Printer:
             click.echo(f"the model-based controller brings it to rest at the trajectory's start, then the optimal "
                        f"pilot {start} (its STATUSTEXT); landed {f.landed}, disarmed {f.disarmed}")
             click.echo(f"gates by MISSION_ITEM_REACHED: optimal pilot {_gates(r.gates)} in {r.seconds:g} s from its "
-                       f"race start; learned policy {_gates(r.policy_gates)} in {r.seconds:g} s from its mission's "
-                       f"start (approach included); the optimum {_gates(r.optimum)} in {r.seconds:g} s")
+                       f"race start, {_gates(r.mission_gates)} from the Mission command; learned policy "
+                       f"{_gates(r.policy_gates)} in {r.seconds:g} s from its mission's start (approach included); "
+                       f"the optimum {_gates(r.optimum)} in {r.seconds:g} s")
 
 
 @click.command()

@@ -72,6 +72,8 @@ REPLAY_FILE = "best-race.html"
 REPLAY_FPS = 25.0
 #: the STATUSTEXT with which the optimal pilot starts its race (hexsitl.sitl.navigator)
 RACE_START = "optimal: race start"
+#: the optimal pilot's first STATUSTEXT in Mission (its leg plan), said in the step the Mission command arrived
+MISSION_START = "pilot optimal: "
 
 
 @dataclass(frozen=True)
@@ -294,8 +296,11 @@ class OptimalSitlResult:
 
     flight: what the ground station saw (None when skipped); race_start: the vehicle's time (s)
     of its hand-over STATUSTEXT ("optimal: race start"); gates: MISSION_ITEM_REACHED heard in
-    `seconds` from it; optimum: the gates of the optimal flight in the same `seconds` (the
-    optimal fitness for 12 s);
+    `seconds` from it; mission_start: the vehicle's time (s) of its first STATUSTEXT in Mission
+    (the step it took the Mission command); mission_gates: MISSION_ITEM_REACHED heard in
+    `seconds` from that (the approach to the trajectory's start included: none where the
+    trajectory starts at the takeoff point); optimum: the gates of the optimal flight in the
+    same `seconds` (the optimal fitness for 12 s);
     policy_gates: the learned policy's SITL flight's gates (its mission's `seconds`, the approach
     included); skipped: why there is no flight (no optimum, or the vehicle refused it), else None.
     """
@@ -307,6 +312,8 @@ class OptimalSitlResult:
     optimum: int | None
     policy_gates: int | None
     skipped: str | None = None
+    mission_start: float | None = None
+    mission_gates: int | None = None
 
 
 @dataclass(frozen=True)
@@ -560,9 +567,11 @@ def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
                              pilot="optimal")
     except SitlError as exc:  # e.g. its preflight failed: arming refused (the vehicle says why)
         return OptimalSitlResult(None, None, None, c.sitl_mission_s, fitness, policy_gates, skipped=str(exc))
-    start = flight.text_time(RACE_START)
+    start, mission = flight.text_time(RACE_START), flight.text_time(MISSION_START)
     gates = None if start is None else flight.gates_within(start, c.sitl_mission_s)
-    return OptimalSitlResult(flight, start, gates, c.sitl_mission_s, fitness, policy_gates)
+    mission_gates = None if mission is None else flight.gates_within(mission, c.sitl_mission_s)
+    return OptimalSitlResult(flight, start, gates, c.sitl_mission_s, fitness, policy_gates,
+                             mission_start=mission, mission_gates=mission_gates)
 
 
 #: each step's function, in Step order

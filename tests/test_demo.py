@@ -226,9 +226,13 @@ def test_optimal_pilot_races_over_mavlink(demo):
     assert r.race_start == f.text_time("optimal: race start") and r.race_start is not None
     assert r.seconds == TINY.sitl_mission_s and r.optimum == o.gates_within(TINY.sitl_mission_s)
     assert r.gates == f.gates_within(r.race_start, TINY.sitl_mission_s) >= 0.9 * r.optimum
+    # the trajectory starts where the takeoff left it: the race starts with the Mission command
+    assert r.mission_start == f.text_time("pilot optimal: ") and 0 <= r.race_start - r.mission_start <= 0.02 + 1e-9
+    assert r.mission_gates == f.gates_within(r.mission_start, TINY.sitl_mission_s) >= 0.9 * r.optimum
     assert f.gate_seqs[:4] == (0, 1, 2, 3) and r.policy_gates == result.sitl.gates_reached
-    assert (f"gates by MISSION_ITEM_REACHED: optimal pilot {r.gates} gates in {r.seconds:g} s from its race start; "
-            f"learned policy ") in text and f"the optimum {r.optimum} gates in {r.seconds:g} s" in text
+    assert (f"gates by MISSION_ITEM_REACHED: optimal pilot {r.gates} gates in {r.seconds:g} s from its race start, "
+            f"{r.mission_gates} gates from the Mission command; learned policy ") in text
+    assert f"the optimum {r.optimum} gates in {r.seconds:g} s" in text
 
 
 def test_sitl_flight_agrees_with_the_vehicles_flight_log(demo):

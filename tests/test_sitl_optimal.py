@@ -39,6 +39,7 @@ from hexsitl.sitl.modes import CommandResult, FlightMode, Phase, Severity  # noq
 from hexsitl.sitl.optimal_pilot import (  # noqa: E402
     ARRAY_FIELDS,
     BOX_ROOM,
+    START_REACH,
     TRACK_LOST,
     OptimalPilot,
     forget,
@@ -181,7 +182,7 @@ def test_preflight_flies_the_optimum_and_fails_on_another_body(pilot, solved):
 
 
 def test_optimal_race_from_the_hand_over(pilot):
-    v = make_vehicle()
+    v = make_vehicle(MIS_TAKEOFF_ALT=5.0)  # far above the box: the trajectory starts at the track start
     assert v.preflight_check().ok and v.navigator.optimal_check.optimum == pilot.fitness
     take_off(v)
     assert v.start_mission() is CommandResult.ACCEPTED
@@ -199,14 +200,18 @@ def test_optimal_race_from_the_hand_over(pilot):
 
 
 def test_trajectory_start_is_the_takeoff_point_inside_the_box():
-    circle = load_track("circle")  # box z from -2.5 to -0.5
+    circle = load_track("circle")  # box z from -2.5 to -0.5: START_MARGIN inside, -2.0 to -1.0
     np.testing.assert_array_equal(trajectory_start(circle, 2.0), [0.0, 0.0, -2.0])
     np.testing.assert_array_equal(trajectory_start(circle, 1.0), [0.0, 0.0, -1.0])
-    assert trajectory_start(circle, 2.5) is None  # on the ceiling: no room (MIS_TAKEOFF_ALT's default)
-    assert trajectory_start(circle, 0.7) is None and trajectory_start(circle, 5.0) is None
+    # moved at most START_REACH into the box: MIS_TAKEOFF_ALT's default 2.5 m is on the ceiling
+    np.testing.assert_array_equal(trajectory_start(circle, 2.5), [0.0, 0.0, -2.0])
+    np.testing.assert_array_equal(trajectory_start(circle, 0.7), [0.0, 0.0, -1.0])
+    np.testing.assert_array_equal(trajectory_start(circle, 3.0), [0.0, 0.0, -2.0])  # exactly START_REACH
+    assert START_REACH == 1.0 and trajectory_start(circle, 3.01) is None and trajectory_start(circle, 5.0) is None
     high = circle.lift(3.0)  # box z from -5.5 to -3.5
     assert trajectory_start(high, 2.0) is None
     np.testing.assert_array_equal(trajectory_start(high, 4.5), [0.0, 0.0, -4.5])
+    np.testing.assert_array_equal(trajectory_start(high, 3.2), [0.0, 0.0, -4.0])
 
 
 def test_solve_from_another_start(contract, solved):
@@ -258,13 +263,38 @@ def test_optimal_race_from_the_mission_command(from_takeoff, pilot):
     assert v.phase is Phase.OPTIMAL
 
 
-def test_a_new_takeoff_altitude_moves_the_start_on_the_ground(from_takeoff, pilot):
-    v = make_vehicle()  # MIS_TAKEOFF_ALT 2.5: on circle's ceiling, so from the track start
-    assert v.preflight_check().trajectory == pilot.fitness and v.navigator.optimal.start_position is None
-    assert v.params.set("MIS_TAKEOFF_ALT", TAKEOFF_ALT) is None
-    assert v.arm() is CommandResult.ACCEPTED  # the check at arming solves (here: takes from the cache) the new start
+def test_the_default_takeoff_altitude_races_from_the_mission_command(from_takeoff, pilot):
+    """PX4's default MIS_TAKEOFF_ALT (2.5 m) ends on circle's ceiling: the trajectory starts 0.5 m below
+    it, and a Takeoff without its own altitude climbs there (said), so the race starts with the Mission
+    command as from TAKEOFF_ALT."""
+    v = make_vehicle()
+    assert v.params["MIS_TAKEOFF_ALT"] == 2.5 and v.commander.takeoff_altitude() == TAKEOFF_ALT
+    assert v.preflight_check().trajectory == from_takeoff.fitness
     assert v.navigator.optimal.start_position == (0.0, 0.0, -TAKEOFF_ALT)
-    assert v.navigator.optimal_check.trajectory == from_takeoff.fitness
+    assert v.arm() is CommandResult.ACCEPTED and v.takeoff(None) is CommandResult.ACCEPTED
+    said = [e.text for e in v.events if isinstance(e, StatusText)]
+    assert f"takeoff to {TAKEOFF_ALT:.2f} m: the optimal start" in said
+    _, _, ok = fly(v, 20.0, lambda v: v.phase is Phase.HOLD)
+    fly(v, 2.0)  # Hold, as the ground station waits before the Mission command
+    assert ok and abs(v.kin[0][2] + TAKEOFF_ALT) < 0.01
+    assert v.start_mission() is CommandResult.ACCEPTED
+    start = v.time
+    gates, texts, _ = fly(v, 12.0)
+    assert texts[2][0] == texts[0][0] and texts[2][2].startswith(RACE_START)  # no approach
+    assert sum(start < t <= start + 12.0 + 1e-9 for t, _ in gates) >= 0.9 * pilot.fitness
+    # the policy's pilot keeps MIS_TAKEOFF_ALT as it is
+    assert v.params.set("HX_PILOT", 2) is None and v.commander.takeoff_altitude() == 2.5
+
+
+def test_a_new_takeoff_altitude_moves_the_start_on_the_ground(from_takeoff, pilot):
+    v = make_vehicle()  # MIS_TAKEOFF_ALT 2.5: moved to 2.0 m, inside circle's box
+    assert v.preflight_check().trajectory == from_takeoff.fitness
+    assert v.navigator.optimal.start_position == (0.0, 0.0, -TAKEOFF_ALT)
+    assert v.params.set("MIS_TAKEOFF_ALT", 5.0) is None  # 3 m above the box: from the track start
+    assert v.arm() is CommandResult.ACCEPTED  # the check at arming solves (here: takes from the cache) the new start
+    assert v.navigator.optimal.start_position is None and v.navigator.optimal_check.trajectory == pilot.fitness
+    assert v.commander.takeoff_altitude() == 5.0
+    assert v.params.set("MIS_TAKEOFF_ALT", TAKEOFF_ALT) is None
     take_off(v)
     assert v.params.set("MIS_TAKEOFF_ALT", 1.0) is None
     first = v.navigator.optimal

@@ -122,11 +122,25 @@ class Commander:
         self.v.say(Severity.INFO, "disarmed")
         return CommandResult.ACCEPTED
 
+    def takeoff_altitude(self) -> float:
+        """m above home that a takeoff without its own altitude climbs to: MIS_TAKEOFF_ALT; for the
+        optimal pilot, the height its trajectory starts at (`Navigator.optimal_start`: the takeoff
+        point moved into the track's box, e.g. 2.0 m from PX4's default 2.5 m on the built-in
+        tracks' ceiling), so the race starts with the Mission command."""
+        v = self.v
+        if self.pilot_mode is PilotMode.OPTIMAL:
+            start = v.navigator.optimal_start()
+            if start is not None:
+                return -float(start[2])
+        return float(v.params["MIS_TAKEOFF_ALT"])
+
     def takeoff(self, altitude: float | None) -> CommandResult:
-        """Climb to `altitude` m above home (None or NaN: MIS_TAKEOFF_ALT) above the present position."""
+        """Climb to `altitude` m above home (None or NaN: `takeoff_altitude()`) above the present position."""
         v = self.v
         if altitude is None or not math.isfinite(altitude):
-            altitude = v.params["MIS_TAKEOFF_ALT"]
+            altitude = self.takeoff_altitude()
+            if abs(altitude - v.params["MIS_TAKEOFF_ALT"]) > 1e-6 and self.armed and not self.terminated:
+                v.say(Severity.INFO, f"takeoff to {altitude:.2f} m: the optimal start")
         if not 0.3 <= altitude <= v.params["HX_WORLD_ALT"]:
             return CommandResult.DENIED
         if not self.armed or self.terminated:
@@ -195,7 +209,7 @@ class Commander:
         elif self.landed:
             v.phase = Phase.TAKEOFF
             pos = v.kin[0]
-            v.start_ramp(np.array([pos[0], pos[1], -v.params["MIS_TAKEOFF_ALT"]]))
+            v.start_ramp(np.array([pos[0], pos[1], -self.takeoff_altitude()]))
             self.landed = False
         else:
             nav.enter()

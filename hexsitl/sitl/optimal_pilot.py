@@ -6,14 +6,15 @@ steady lap) from `start` (the body at rest, level, hovering there; None: the fit
 start, at rest at the track start) in the physics the vehicle flies, and the time-varying LQR
 gains along it (`hexsitl.optimal.tracker.gains`: the simulator's own step linearised at every
 10 ms sample). The navigator starts it where Takeoff leaves the vehicle (`trajectory_start`: the
-takeoff point above home, when it lies START_MARGIN inside the track's bounds), so a mission
-races from its first step. Beside the trajectory's own gates in 12 s (`fitness`) the pilot knows
-the body's optimal fitness (`optimum`: the same solve from the track start; a second solve when
-the trajectory starts elsewhere). `prepare()` does it once (seconds in paper physics, about 20 s
-per solve in realistic physics) and caches it per (body, track, start, physics, settings) for the
-process and on disk (`hexsitl.optimal.cache`: the reference and gains as arrays, the optimal
-fitness as the record that reports read too), so a second vehicle, a reboot, a pilot switch or a
-vehicle started after `adopt` (the demo's own solve) pays nothing.
+takeoff point above home, moved at most START_REACH to lie START_MARGIN inside the track's
+bounds; the commander's Takeoff climbs to that height), so a mission races from its first step.
+Beside the trajectory's own gates in 12 s (`fitness`) the pilot knows the body's optimal fitness
+(`optimum`: the same solve from the track start; a second solve when the trajectory starts
+elsewhere). `prepare()` does it once (seconds in paper physics, about 20 s per solve in
+realistic physics) and caches it per (body, track, start, physics, settings) for the process and
+on disk (`hexsitl.optimal.cache`: the reference and gains as arrays, the optimal fitness as the
+record that reports read too), so a second vehicle, a reboot, a pilot switch or a vehicle
+started after `adopt` (the demo's own solve) pays nothing.
 
 Flying: `act(k, state)` is the command of the k-th control step since the optimal leg started
 (time counts from the leg's start, where the body is at rest at the trajectory's start state).
@@ -34,7 +35,6 @@ from hexsitl.errors import ConfigError, HexsitlError, TrackError
 from hexsitl.models.dynamics import Physics, PhysicsConfig
 from hexsitl.optimal import OptimalConfig, OptimalResult, cache, solve_optimal, tracker
 from hexsitl.optimal.step import to_command
-from hexsitl.sitl.ground import inside
 
 #: fraction of the 12 s gain horizon after which step k is mapped back by whole steady laps
 PERIODIC_FROM = 0.5
@@ -43,6 +43,9 @@ TRACK_LOST = 1.0
 #: m: the takeoff point starts the trajectory only this far inside the track's bounds (a start on
 #: the box's edge leaves the tracker no room: its first overshoot would leave the crash box)
 START_MARGIN = 0.5
+#: m: the farthest the takeoff point is moved to start the trajectory inside the box (farther: the
+#: track start, the optimal fitness's own start)
+START_REACH = 1.0
 #: the arrays of a cached reference; ARRAYS_FORMAT is bumped when they change meaning
 ARRAY_FIELDS = ("x_ref", "v_ref", "K", "fitness", "optimum", "steady_start", "rows")
 ARRAYS_FORMAT = 3
@@ -61,10 +64,18 @@ def forget() -> None:
 
 
 def trajectory_start(track, takeoff_alt: float) -> np.ndarray | None:
-    """(3,) NED m: where Takeoff leaves the vehicle (takeoff_alt m above home, the NED origin) when
-    that point lies START_MARGIN inside `track`'s bounds, else None (the track start)."""
+    """(3,) NED m: where the trajectory starts after a takeoff to `takeoff_alt` m above home (the
+    NED origin): the takeoff point moved into `track`'s bounds shrunk by START_MARGIN (the nearest
+    such point: unmoved when it lies there), when that moves it at most START_REACH; else None
+    (the track start). PX4's default MIS_TAKEOFF_ALT, 2.5 m, ends on the built-in tracks'
+    ceiling: their trajectory starts 0.5 m below it, a short settled approach after the takeoff."""
     point = np.array([0.0, 0.0, -float(takeoff_alt)])
-    return point if inside(point, track.bounds_min, track.bounds_max, START_MARGIN) else None
+    lo = np.asarray(track.bounds_min, dtype=float) + START_MARGIN
+    hi = np.asarray(track.bounds_max, dtype=float) - START_MARGIN
+    if np.any(lo > hi):
+        return None  # a box too thin for the margin
+    moved = np.clip(point, lo, hi)
+    return moved if float(np.linalg.norm(moved - point)) <= START_REACH + 1e-12 else None
 
 
 def _pilot_settings() -> dict:
