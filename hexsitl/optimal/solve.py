@@ -1,6 +1,10 @@
 """The time-optimal solve of one body on one track: two free-time stages, then the simulator's grid.
 
-1. fixed slow segment times (the straight-line guess's), minimum control effort;
+1. fixed slow segment times (the straight-line guess's), minimum control effort; when it, or
+   what follows from it (2 and 3), fails: again from the guess at the body's hover attitude,
+   then from that guess at half its speed with twice the interval bound (GUESSES: a body that
+   hovers tilted or inverted starts level, as the fitness flight starts it, and a level guess
+   is far from any flight it can fly);
 2. free per-segment times, minimum time (start-up laps + steady lap), warm-started from 1
    (or from a relative's solution, `warm=`: then stage 1 is skipped unless 2 fails from it);
    resumed with a halved interval bound (twice at most) when it ends with a segment on that
@@ -34,7 +38,7 @@ from hexsitl.models.hover import hover
 from hexsitl.optimal.config import FITNESS_SECONDS, OptimalConfig
 from hexsitl.optimal.gates import gate_passes, tile_steady
 from hexsitl.optimal.grid import GridProblem, crossing_steps
-from hexsitl.optimal.guess import path_length, resample, segment_paths, straight_line
+from hexsitl.optimal.guess import at_attitude, path_length, resample, segment_paths, straight_line
 from hexsitl.optimal.plan import Plan, fitness_env, make_plan, start_state
 from hexsitl.optimal.problem import free_time_problem
 from hexsitl.optimal.result import OptimalResult, Stage, peaks
@@ -63,6 +67,11 @@ GRID_SLACK = (0.0, 0.02, 0.05)
 RECOVERY_MARGIN = 0.25
 #: extra time of the grid stage's last try
 GRID_LAST_SLACK = 0.05
+#: the stage-1 guesses, tried in order until stage 2 from one is acceptable: (label, at the hover
+#: attitude, speed and interval-bound factor). Over the 40 random bodies of bench_optimal's first
+#: 40 (seed 0), the level guess failed 12 of 120 (body, track) solves on circle, figure8 and
+#: shuttlerun; the hover attitude solved 6 of them, and half speed with twice the bound the other 6
+GUESSES = (("", False, 1.0), (" (hover attitude)", True, 1.0), (" (hover attitude, half speed)", True, 0.5))
 #: paper physics: the most intervals of one segment (a long straight, such as slalom's 80 m back to
 #: its first gate, otherwise gets hundreds, sized for the slow first stage rather than the flight)
 LONG_SEGMENT_INTERVALS = 40
@@ -130,10 +139,10 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     stages: list[Stage] = []
     common = {"lbg": prob.lbg, "ubg": prob.ubg}
 
-    def minimum_time(w0, margin=None, label="minimum time"):
+    def minimum_time(w0, margin=None, label="minimum time", h_top=h_max):
         """Stage 2; a solve that ends with a segment at the interval's upper bound (a slow stationary
         point that long intervals admit, seen in realistic physics) is resumed with the bound halved."""
-        h_hi, best = h_max, None
+        h_hi, best = h_top, None
         for retry in range(1 + SLOW_RETRIES):
             lbx, ubx = prob.bounds(x0, MIN_INTERVAL, h_hi, margin)
             par = prob.parameters(p_body, 1.0, config.effort_weight, v_hover, time_weights)
@@ -152,26 +161,32 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
     def _time(w) -> float:
         return float(seg_counts @ prob.scale_out(w)[2])
 
-    stage = None
-    if warm is not None and warm.warm is not None and warm.warm[3] == intervals:
-        stage, w = minimum_time(prob.scale_in(*warm.warm[:3]))
-    if stage is None or not stage.acceptable:
-        lbx, ubx = prob.bounds(x0, H, H)
-        par = prob.parameters(p_body, 0.0, 1.0, v_hover, time_weights)
-        stage, w = _run(prob.solver, "fixed times, minimum effort", x0=prob.scale_in(X, V, H), p=par,
-                        lbx=lbx, ubx=ubx, **common)
-        stages.append(stage)
-        if stage.acceptable:
-            stage, w = minimum_time(w)
     base = dict(body=airframe.name, track=track.name, physics=physics.physics.value, laps=config.laps,
                 steady=plan.steady_from is not None)
-    if not stage.acceptable or (not config.grid and not stage.succeeded):
-        return _failed(base, stages, build, stage)
-    Xf, Vf, Hf = prob.scale_out(w)
-    warm_data = (Xf, Vf, Hf, intervals)
-    if not config.grid:
-        return _free_result(base, stages, build, plan, physics, n, Xf, Vf, Hf, intervals, warm_data)
     grid_config = dataclasses.replace(config, max_iter=min(config.max_iter, GRID_TRY_ITER))
+
+    def candidates():
+        """(stage, w, interval bound) of each stage-2 solve, in the order tried: from the relative's
+        solution (`warm`), then from each of GUESSES' stage-1 solves (a failed stage 1 is yielded
+        as it is)."""
+        if warm is not None and warm.warm is not None and warm.warm[3] == intervals:
+            yield (*minimum_time(prob.scale_in(*warm.warm[:3])), h_max)
+        for label, tilted, factor in GUESSES:
+            if tilted and factor == 1.0 and np.allclose(hv.euler[0:2], 0.0, atol=1e-9):
+                continue  # a level hover: the hover attitude's guess is the level one
+            h_top = h_max / factor
+            Xg, Vg, Hg = (X, V, H) if factor == 1.0 else straight_line(paths, x0, v_hover, intervals,
+                                                                        factor * config.guess_speed, h_top)
+            if tilted:
+                Xg = at_attitude(Xg, x0, physics.physics, hv.attitude, hv.euler)
+            lbx, ubx = prob.bounds(x0, Hg, Hg)
+            par = prob.parameters(p_body, 0.0, 1.0, v_hover, time_weights)
+            stage, w = _run(prob.solver, f"fixed times, minimum effort{label}", x0=prob.scale_in(Xg, Vg, Hg),
+                            p=par, lbx=lbx, ubx=ubx, **common)
+            stages.append(stage)
+            if stage.acceptable:
+                stage, w = minimum_time(w, label=f"minimum time{label}", h_top=h_top)
+            yield stage, w, h_top
 
     def on_grid(Xf, Vf, Hf, slack, cfg, label):
         steps = crossing_steps(seg_counts * Hf, physics.dt, slack)
@@ -184,28 +199,48 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
         stages.append(stage)
         return stage, grid, wg
 
-    for slack in GRID_SLACK:
-        stage, grid, wg = on_grid(Xf, Vf, Hf, slack, grid_config, "")
-        build += grid.build_seconds
-        if stage.succeeded:
-            break
-    if not stage.succeeded:
-        margin = config.gate_margin + RECOVERY_MARGIN
-        m_stage, wm = minimum_time(w, margin, f"minimum time (gate margin {margin:g} m)")
-        if m_stage.acceptable:
-            Xf, Vf, Hf = prob.scale_out(wm)
-            warm_data = (Xf, Vf, Hf, intervals)
-            stage, grid, wg = on_grid(Xf, Vf, Hf, 0.0, grid_config, f", gate margin {margin:g} m")
+    def finish(w, h_top) -> tuple[Stage | None, OptimalResult | None]:
+        """From stage 2's solution w: the result (the grid stage and its recovery, or the free-time
+        flight without config.grid), or (the failed stage, None)."""
+        nonlocal build
+        Xf, Vf, Hf = prob.scale_out(w)
+        warm_data = (Xf, Vf, Hf, intervals)
+        if not config.grid:
+            return None, _free_result(base, stages, build, plan, physics, n, Xf, Vf, Hf, intervals, warm_data)
+        for slack in GRID_SLACK:
+            stage, grid, wg = on_grid(Xf, Vf, Hf, slack, grid_config, "")
             build += grid.build_seconds
-            if not stage.succeeded:
-                stage, grid, wg = on_grid(Xf, Vf, Hf, GRID_LAST_SLACK, config, f", gate margin {margin:g} m")
+            if stage.succeeded:
+                break
+        if not stage.succeeded:
+            margin = config.gate_margin + RECOVERY_MARGIN
+            m_stage, wm = minimum_time(w, margin, f"minimum time (gate margin {margin:g} m)", h_top=h_top)
+            if m_stage.acceptable:
+                Xf, Vf, Hf = prob.scale_out(wm)
+                warm_data = (Xf, Vf, Hf, intervals)
+                stage, grid, wg = on_grid(Xf, Vf, Hf, 0.0, grid_config, f", gate margin {margin:g} m")
                 build += grid.build_seconds
-    if not stage.succeeded:
-        return _failed(base, stages, build, stage)
-    Xs, Vs = grid.scale_out(wg)
-    t = np.arange(Xs.shape[1]) * physics.dt
-    return _finish(base, stages, build, plan, physics, n, track, t, Xs.T, to_command(physics.physics, Vs).T,
-                   grid.nodes.ends, grid.nodes.steady_start, warm_data)
+                if not stage.succeeded:
+                    stage, grid, wg = on_grid(Xf, Vf, Hf, GRID_LAST_SLACK, config, f", gate margin {margin:g} m")
+                    build += grid.build_seconds
+        if not stage.succeeded:
+            return stage, None
+        Xs, Vs = grid.scale_out(wg)
+        t = np.arange(Xs.shape[1]) * physics.dt
+        return None, _finish(base, stages, build, plan, physics, n, track, t, Xs.T,
+                             to_command(physics.physics, Vs).T, grid.nodes.ends, grid.nodes.steady_start, warm_data)
+
+    failed: Stage | None = None
+    for stage, w, h_top in candidates():
+        if not stage.acceptable or (not config.grid and not stage.succeeded):
+            failed = stage
+            continue
+        grid_failed, result = finish(w, h_top)
+        if result is not None:
+            return result
+        failed = grid_failed
+    assert failed is not None
+    return _failed(base, stages, build, failed)
 
 
 def _started_at(track, physics: PhysicsConfig, start, yaw: float | None):

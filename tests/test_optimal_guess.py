@@ -1,0 +1,74 @@
+"""The solver's ladder of first-stage guesses: a body that hovers inverted starts level (as the
+fitness flight starts it); the level guess fails for it, the guess at its hover attitude solves."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexsitl.env.starts import euler_to_quat
+from hexsitl.models.airframe import Airframe
+from hexsitl.models.dynamics import PhysicsConfig
+from hexsitl.models.hover import hover
+from hexsitl.optimal import OptimalConfig, solve_optimal
+from hexsitl.optimal.guess import at_attitude
+from hexsitl.optimal.validate import env_gates, replay_errors
+from hexsitl.tracks import Track
+
+#: random body 14 of bench_optimal's seed 0: hovers at roll -168 degrees
+INVERTED = Path(__file__).parent / "fixtures" / "inverted_hover.toml"
+PAPER = PhysicsConfig("paper")
+
+
+def rotate(q, v):
+    """v (3,) turned by the unit quaternion q (4,) w-first (body to world)."""
+    w, x, y, z = q
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return R @ v
+
+
+@pytest.fixture(scope="module")
+def inverted():
+    return Airframe.load(INVERTED)
+
+
+def test_at_attitude_turns_the_nodes_to_the_hover_attitude(inverted):
+    hv = hover(inverted)
+    assert abs(np.degrees(hv.euler[0])) > 150  # inverted
+    yaw = 0.4
+    # paper physics: ZYX Euler angles, the start's yaw added
+    x0 = np.zeros(12)
+    x0[8] = yaw
+    X = at_attitude(np.tile(x0[:, None], (1, 4)), x0, "paper", hv.attitude, hv.euler)
+    np.testing.assert_array_equal(X[:, 0], x0)  # the start stays level
+    np.testing.assert_allclose(X[6:9, 1:], np.tile([[hv.euler[0]], [hv.euler[1]], [yaw + hv.euler[2]]], (1, 3)))
+    # realistic physics: the start's (yaw) quaternion times the hover attitude; the hover force points up
+    x0 = np.zeros(13 + inverted.n_rotors)
+    x0[6:10] = euler_to_quat(np.array(0.0), np.array(0.0), np.array(yaw))
+    X = at_attitude(np.tile(x0[:, None], (1, 3)), x0, "realistic", hv.attitude, hv.euler)
+    np.testing.assert_array_equal(X[:, 0], x0)
+    for k in (1, 2):
+        q = X[6:10, k]
+        assert np.linalg.norm(q) == pytest.approx(1.0)
+        np.testing.assert_allclose(rotate(q, hv.force_direction), [0.0, 0.0, -1.0], atol=1e-9)  # NED up
+        np.testing.assert_allclose(q, euler_to_quat(*(np.array(a) for a in (hv.euler[0], hv.euler[1],
+                                                                             yaw + hv.euler[2]))), atol=1e-9)
+
+
+def test_an_inverted_body_solves_from_its_hover_attitude(inverted):
+    track = Track.load("shuttlerun")
+    r = solve_optimal(inverted, track, PAPER, OptimalConfig())
+    names = [s.name for s in r.stages]
+    assert names[0] == "fixed times, minimum effort" and not r.stages[0].acceptable  # the level guess fails
+    assert "fixed times, minimum effort (hover attitude)" in names
+    assert r.converged and r.fitness is not None and r.fitness > 0
+    pos, att = replay_errors(r, inverted, PAPER)
+    assert pos < 1e-6 and att < 1e-6  # the simulator's own step, as for every solve
+    env, own = env_gates(r, inverted, track, PAPER)
+    assert env == own == len(r.crossings)
+    again = solve_optimal(inverted, track, PAPER, OptimalConfig())  # deterministic through the ladder
+    assert again.fitness == r.fitness and again.total_time == r.total_time
