@@ -152,8 +152,11 @@ class _Printer:
                 return
             f = r.flight
             start = "no race start heard" if r.race_start is None else f"races from {r.race_start:.2f} s"
-            click.echo(f"the model-based controller brings it to rest at the trajectory's start, then the optimal "
-                       f"pilot {start} (its STATUSTEXT); landed {f.landed}, disarmed {f.disarmed}")
+            approach = ("" if r.race_start is None or r.mission_start is None
+                        else f", {r.race_start - r.mission_start:.2f} s after the Mission command")
+            click.echo(f"the optimal pilot {start}{approach} (its STATUSTEXT; from the trajectory's start, where the "
+                       f"takeoff left it or the model-based controller brought it); landed {f.landed}, "
+                       f"disarmed {f.disarmed}")
             click.echo(f"gates by MISSION_ITEM_REACHED: optimal pilot {_gates(r.gates)} in {r.seconds:g} s from its "
                        f"race start, {_gates(r.mission_gates)} from the Mission command; learned policy "
                        f"{_gates(r.policy_gates)} in {r.seconds:g} s from its mission's start (approach included); "

@@ -297,7 +297,8 @@ class OptimalSitlResult:
     flight: what the ground station saw (None when skipped); race_start: the vehicle's time (s)
     of its hand-over STATUSTEXT ("optimal: race start"); gates: MISSION_ITEM_REACHED heard in
     `seconds` from it; mission_start: the vehicle's time (s) of its first STATUSTEXT in Mission
-    (the step it took the Mission command); mission_gates: MISSION_ITEM_REACHED heard in
+    (its leg plan: said in the step it took the Mission command, in the air; after the takeoff
+    when Mission starts on the ground); mission_gates: MISSION_ITEM_REACHED heard in
     `seconds` from that (the approach to the trajectory's start included: none where the
     trajectory starts at the takeoff point); optimum: the gates of the optimal flight in the
     same `seconds` (the optimal fitness for 12 s);

@@ -14,6 +14,7 @@ from hexsitl.models.dynamics import PhysicsConfig
 from hexsitl.models.hover import hover
 from hexsitl.optimal import OptimalConfig, solve_optimal
 from hexsitl.optimal.guess import at_attitude
+from hexsitl.optimal.plan import start_state
 from hexsitl.optimal.validate import env_gates, replay_errors
 from hexsitl.tracks import Track
 
@@ -40,23 +41,22 @@ def test_at_attitude_turns_the_nodes_to_the_hover_attitude(inverted):
     hv = hover(inverted)
     assert abs(np.degrees(hv.euler[0])) > 150  # inverted
     yaw = 0.4
-    # paper physics: ZYX Euler angles, the start's yaw added
-    x0 = np.zeros(12)
+    x0 = np.zeros(12)  # paper physics: level at the start, ZYX Euler angles
     x0[8] = yaw
-    X = at_attitude(np.tile(x0[:, None], (1, 4)), x0, "paper", hv.attitude, hv.euler)
+    X = at_attitude(np.tile(x0[:, None], (1, 4)), x0, hv.euler)
     np.testing.assert_array_equal(X[:, 0], x0)  # the start stays level
     np.testing.assert_allclose(X[6:9, 1:], np.tile([[hv.euler[0]], [hv.euler[1]], [yaw + hv.euler[2]]], (1, 3)))
-    # realistic physics: the start's (yaw) quaternion times the hover attitude; the hover force points up
-    x0 = np.zeros(13 + inverted.n_rotors)
-    x0[6:10] = euler_to_quat(np.array(0.0), np.array(0.0), np.array(yaw))
-    X = at_attitude(np.tile(x0[:, None], (1, 3)), x0, "realistic", hv.attitude, hv.euler)
-    np.testing.assert_array_equal(X[:, 0], x0)
-    for k in (1, 2):
-        q = X[6:10, k]
-        assert np.linalg.norm(q) == pytest.approx(1.0)
-        np.testing.assert_allclose(rotate(q, hv.force_direction), [0.0, 0.0, -1.0], atol=1e-9)  # NED up
-        np.testing.assert_allclose(q, euler_to_quat(*(np.array(a) for a in (hv.euler[0], hv.euler[1],
-                                                                             yaw + hv.euler[2]))), atol=1e-9)
+    # at those angles the hover force points up (NED -z)
+    q = euler_to_quat(*(np.array(a) for a in X[6:9, 1]))
+    np.testing.assert_allclose(rotate(q, hv.force_direction), [0.0, 0.0, -1.0], atol=1e-9)
+
+
+def test_realistic_physics_starts_at_the_hover_attitude(inverted):
+    """Why the hover attitude's guess is paper physics' only: the realistic start is at it already."""
+    x0 = start_state(inverted, Track.load("circle"), PhysicsConfig("realistic"))
+    np.testing.assert_allclose(rotate(x0[6:10], hover(inverted).force_direction), [0.0, 0.0, -1.0], atol=1e-6)
+    level = start_state(inverted, Track.load("circle"), PAPER)
+    np.testing.assert_array_equal(level[6:8], [0.0, 0.0])  # paper physics: level
 
 
 def test_an_inverted_body_solves_from_its_hover_attitude(inverted):

@@ -282,8 +282,9 @@ def test_the_default_takeoff_altitude_races_from_the_mission_command(from_takeof
     gates, texts, _ = fly(v, 12.0)
     assert texts[2][0] == texts[0][0] and texts[2][2].startswith(RACE_START)  # no approach
     assert sum(start < t <= start + 12.0 + 1e-9 for t, _ in gates) >= 0.9 * pilot.fitness
-    # the policy's pilot keeps MIS_TAKEOFF_ALT as it is
-    assert v.params.set("HX_PILOT", 2) is None and v.commander.takeoff_altitude() == 2.5
+    # every other pilot mode (auto, policy, model-based) keeps MIS_TAKEOFF_ALT as it is
+    for mode in (0, 1, 2):
+        assert v.params.set("HX_PILOT", mode) is None and v.commander.takeoff_altitude() == 2.5
 
 
 def test_a_new_takeoff_altitude_moves_the_start_on_the_ground(from_takeoff, pilot):

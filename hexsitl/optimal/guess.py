@@ -3,8 +3,9 @@
 The straight-line guess runs, for each segment, from the previous gate out along its normal,
 into the next gate along its normal and through it (so a gate flown twice in opposite
 directions, as in shuttlerun, gets a turn), at `guess_speed`, at the start's attitude and the
-hover command; `at_attitude` turns every node after the start to the body's hover attitude (a
-body that hovers tilted or inverted cannot fly a level guess's path). `resample` moves any
+hover command; `at_attitude` turns every node after the start to the body's hover attitude (in
+paper physics a body that hovers tilted or inverted starts level, and cannot fly a level guess's
+path). `resample` moves any
 trajectory (a parent's, or a coarser grid's) onto another segment layout by interpolating each
 segment in its own normalised time.
 """
@@ -79,21 +80,13 @@ def straight_line(paths: list[np.ndarray], x0: np.ndarray, v_hover: np.ndarray, 
     return X, V, H
 
 
-def at_attitude(X: np.ndarray, x0: np.ndarray, physics, hover_attitude: np.ndarray,
-                hover_euler: np.ndarray) -> np.ndarray:
-    """X (nx, M + 1) with every node after the first at the body's hover attitude, turned to the
-    start's yaw: ZYX Euler angles (paper physics: roll, pitch; the start's yaw plus the hover's) or
-    the quaternion x0's (level, yaw only) times `hover_attitude` (4,) w-first (realistic physics)."""
-    from hexsitl.env.starts import quat_mul
-    from hexsitl.models.dynamics import Physics
-
+def at_attitude(X: np.ndarray, x0: np.ndarray, hover_euler: np.ndarray) -> np.ndarray:
+    """X (12, M + 1) of paper physics with every node after the first at the body's hover attitude:
+    ZYX Euler roll and pitch of `hover_euler` (3,) rad, yaw the start's plus the hover's. (Realistic
+    physics starts the fitness flight at the hover attitude already, and its guess keeps x0's.)"""
     X = np.array(X, dtype=float, copy=True)
-    if Physics.parse(physics) is Physics.PAPER:
-        e = np.asarray(hover_euler, dtype=float)
-        X[6, 1:], X[7, 1:], X[8, 1:] = e[0], e[1], float(x0[8]) + e[2]
-    else:
-        q = quat_mul(np.asarray(x0[6:10], dtype=float), np.asarray(hover_attitude, dtype=float))
-        X[6:10, 1:] = (q / np.linalg.norm(q))[:, None]
+    e = np.asarray(hover_euler, dtype=float)
+    X[6, 1:], X[7, 1:], X[8, 1:] = e[0], e[1], float(x0[8]) + e[2]
     return X
 
 

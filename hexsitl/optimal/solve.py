@@ -1,12 +1,13 @@
 """The time-optimal solve of one body on one track: two free-time stages, then the simulator's grid.
 
 1. fixed slow segment times (the straight-line guess's), minimum control effort; when it, or
-   what follows from it (2 and 3), fails: again from the guess at the body's hover attitude,
-   then from that guess at half its speed with twice the interval bound (GUESSES: a body that
-   hovers tilted or inverted starts level, as the fitness flight starts it, and a level guess
-   is far from any flight it can fly);
+   what follows from it (2 and 3), fails: again from the guess at the body's hover attitude
+   (paper physics, a tilted hover: such a body starts level, as the fitness flight starts it,
+   and a level guess is far from any flight it can fly), then from the guess at half its speed
+   with twice the interval bound (GUESSES);
 2. free per-segment times, minimum time (start-up laps + steady lap), warm-started from 1
-   (or from a relative's solution, `warm=`: then stage 1 is skipped unless 2 fails from it);
+   (or from a relative's solution, `warm=`: then the guesses of 1 are tried only when 2 or 3
+   fails from it);
    resumed with a halved interval bound (twice at most) when it ends with a segment on that
    bound, a slow stationary point that realistic physics' long intervals admit (the fastest
    acceptable of these solves is kept);
@@ -67,10 +68,9 @@ GRID_SLACK = (0.0, 0.02, 0.05)
 RECOVERY_MARGIN = 0.25
 #: extra time of the grid stage's last try
 GRID_LAST_SLACK = 0.05
-#: the stage-1 guesses, tried in order until stage 2 from one is acceptable: (label, at the hover
-#: attitude, speed and interval-bound factor). Over the 40 random bodies of bench_optimal's first
-#: 40 (seed 0), the level guess failed 12 of 120 (body, track) solves on circle, figure8 and
-#: shuttlerun; the hover attitude solved 6 of them, and half speed with twice the bound the other 6
+#: the stage-1 guesses, tried in order until the solve from one converges (stages 1-3): (label, at
+#: the hover attitude, speed and interval-bound factor); docs/optimal.md gives what each solved
+#: over the benchmark's bodies
 GUESSES = (("", False, 1.0), (" (hover attitude)", True, 1.0), (" (hover attitude, half speed)", True, 0.5))
 #: paper physics: the most intervals of one segment (a long straight, such as slalom's 80 m back to
 #: its first gate, otherwise gets hundreds, sized for the slow first stage rather than the flight)
@@ -170,15 +170,18 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
         solution (`warm`), then from each of GUESSES' stage-1 solves (a failed stage 1 is yielded
         as it is)."""
         if warm is not None and warm.warm is not None and warm.warm[3] == intervals:
-            yield (*minimum_time(prob.scale_in(*warm.warm[:3])), h_max)
+            yield (*minimum_time(prob.scale_in(*warm.warm[:3])), h_max, "")
         for label, tilted, factor in GUESSES:
-            if tilted and factor == 1.0 and np.allclose(hv.euler[0:2], 0.0, atol=1e-9):
-                continue  # a level hover: the hover attitude's guess is the level one
+            # realistic physics starts at the hover attitude, and the guess keeps the start's; so does
+            # a level hover in paper physics: for them the hover attitude's guess is the first one
+            tilted = tilted and physics.physics is Physics.PAPER and not np.allclose(hv.euler[0:2], 0.0, atol=1e-9)
+            if factor == 1.0 and label and not tilted:
+                continue
             h_top = h_max / factor
             Xg, Vg, Hg = (X, V, H) if factor == 1.0 else straight_line(paths, x0, v_hover, intervals,
                                                                         factor * config.guess_speed, h_top)
             if tilted:
-                Xg = at_attitude(Xg, x0, physics.physics, hv.attitude, hv.euler)
+                Xg = at_attitude(Xg, x0, hv.euler)
             lbx, ubx = prob.bounds(x0, Hg, Hg)
             par = prob.parameters(p_body, 0.0, 1.0, v_hover, time_weights)
             stage, w = _run(prob.solver, f"fixed times, minimum effort{label}", x0=prob.scale_in(Xg, Vg, Hg),
@@ -186,7 +189,7 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
             stages.append(stage)
             if stage.acceptable:
                 stage, w = minimum_time(w, label=f"minimum time{label}", h_top=h_top)
-            yield stage, w, h_top
+            yield stage, w, h_top, label
 
     def on_grid(Xf, Vf, Hf, slack, cfg, label):
         steps = crossing_steps(seg_counts * Hf, physics.dt, slack)
@@ -199,29 +202,31 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
         stages.append(stage)
         return stage, grid, wg
 
-    def finish(w, h_top) -> tuple[Stage | None, OptimalResult | None]:
+    def finish(w, h_top, guess: str) -> tuple[Stage | None, OptimalResult | None]:
         """From stage 2's solution w: the result (the grid stage and its recovery, or the free-time
         flight without config.grid), or (the failed stage, None)."""
         nonlocal build
+        tag = "" if not guess else ", " + guess.strip(" ()")  # which guess, in the later stages' names
         Xf, Vf, Hf = prob.scale_out(w)
         warm_data = (Xf, Vf, Hf, intervals)
         if not config.grid:
             return None, _free_result(base, stages, build, plan, physics, n, Xf, Vf, Hf, intervals, warm_data)
         for slack in GRID_SLACK:
-            stage, grid, wg = on_grid(Xf, Vf, Hf, slack, grid_config, "")
+            stage, grid, wg = on_grid(Xf, Vf, Hf, slack, grid_config, tag)
             build += grid.build_seconds
             if stage.succeeded:
                 break
         if not stage.succeeded:
             margin = config.gate_margin + RECOVERY_MARGIN
-            m_stage, wm = minimum_time(w, margin, f"minimum time (gate margin {margin:g} m)", h_top=h_top)
+            m_stage, wm = minimum_time(w, margin, f"minimum time (gate margin {margin:g} m{tag})", h_top=h_top)
             if m_stage.acceptable:
                 Xf, Vf, Hf = prob.scale_out(wm)
                 warm_data = (Xf, Vf, Hf, intervals)
-                stage, grid, wg = on_grid(Xf, Vf, Hf, 0.0, grid_config, f", gate margin {margin:g} m")
+                stage, grid, wg = on_grid(Xf, Vf, Hf, 0.0, grid_config, f", gate margin {margin:g} m{tag}")
                 build += grid.build_seconds
                 if not stage.succeeded:
-                    stage, grid, wg = on_grid(Xf, Vf, Hf, GRID_LAST_SLACK, config, f", gate margin {margin:g} m")
+                    stage, grid, wg = on_grid(Xf, Vf, Hf, GRID_LAST_SLACK, config,
+                                              f", gate margin {margin:g} m{tag}")
                     build += grid.build_seconds
         if not stage.succeeded:
             return stage, None
@@ -231,11 +236,11 @@ def solve_optimal(airframe: Airframe, track, physics: PhysicsConfig | str = "pap
                              to_command(physics.physics, Vs).T, grid.nodes.ends, grid.nodes.steady_start, warm_data)
 
     failed: Stage | None = None
-    for stage, w, h_top in candidates():
+    for stage, w, h_top, guess in candidates():
         if not stage.acceptable or (not config.grid and not stage.succeeded):
             failed = stage
             continue
-        grid_failed, result = finish(w, h_top)
+        grid_failed, result = finish(w, h_top, guess)
         if result is not None:
             return result
         failed = grid_failed

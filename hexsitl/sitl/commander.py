@@ -126,10 +126,15 @@ class Commander:
         """m above home that a takeoff without its own altitude climbs to: MIS_TAKEOFF_ALT; for the
         optimal pilot, the height its trajectory starts at (`Navigator.optimal_start`: the takeoff
         point moved into the track's box, e.g. 2.0 m from PX4's default 2.5 m on the built-in
-        tracks' ceiling), so the race starts with the Mission command."""
+        tracks' ceiling), so that above home the race starts with the Mission command (a start
+        moved sideways still needs its approach). On the ground the optimal pilot is checked first,
+        as at arming: a MIS_TAKEOFF_ALT changed since moves its start."""
         v = self.v
         if self.pilot_mode is PilotMode.OPTIMAL:
-            start = v.navigator.optimal_start()
+            nav = v.navigator
+            if self.landed:
+                nav.optimal_preflight()
+            start = None if nav.optimal is None else nav.optimal.start_position
             if start is not None:
                 return -float(start[2])
         return float(v.params["MIS_TAKEOFF_ALT"])
@@ -137,15 +142,17 @@ class Commander:
     def takeoff(self, altitude: float | None) -> CommandResult:
         """Climb to `altitude` m above home (None or NaN: `takeoff_altitude()`) above the present position."""
         v = self.v
-        if altitude is None or not math.isfinite(altitude):
+        chosen = altitude is None or not math.isfinite(altitude)
+        if chosen:
             altitude = self.takeoff_altitude()
-            if abs(altitude - v.params["MIS_TAKEOFF_ALT"]) > 1e-6 and self.armed and not self.terminated:
-                v.say(Severity.INFO, f"takeoff to {altitude:.2f} m: the optimal start")
+        assert altitude is not None
         if not 0.3 <= altitude <= v.params["HX_WORLD_ALT"]:
             return CommandResult.DENIED
         if not self.armed or self.terminated:
             self.mode = FlightMode.TAKEOFF
             return CommandResult.DENIED if self.terminated else CommandResult.ACCEPTED
+        if chosen and abs(altitude - v.params["MIS_TAKEOFF_ALT"]) > 1e-6:
+            v.say(Severity.INFO, f"takeoff to {altitude:.2f} m: the optimal start")
         pos = v.kin[0]
         self.mode, v.phase = FlightMode.TAKEOFF, Phase.TAKEOFF
         v.start_ramp(np.array([pos[0], pos[1], -altitude]))

@@ -6,8 +6,9 @@ is flown by the pilot the plan gives it: the ONNX policy (handed over at a settl
 entry point, ENTRY_OFFSET before the gate, after the PositionController's approach), the
 PositionController (`model_leg.ModelLeg`), or the optimal pilot (`optimal_pilot.OptimalPilot`,
 HX_PILOT = 3, its own track only): its trajectory starts where Takeoff leaves the vehicle (the
-takeoff point, MIS_TAKEOFF_ALT above home, when it lies inside the track's bounds:
-`optimal_pilot.trajectory_start`; else the track start), so after a takeoff the body is already
+takeoff point, MIS_TAKEOFF_ALT above home, moved up to START_REACH into the track's bounds:
+`optimal_pilot.trajectory_start`, and the commander's takeoff climbs to that height; else the
+track start), so after a takeoff the body is already
 settled there and the tracker races at once; from anywhere else the PositionController brings
 the body to the trajectory's start state (its position and yaw, at rest: the same settled
 hand-over as a policy's). The tracker flies the trajectory with its clock at 0 from that step
