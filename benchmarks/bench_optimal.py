@@ -2,6 +2,7 @@
 
     python benchmarks/bench_optimal.py [--bodies N] [--tracks circle,slalom,shuttlerun,figure8]
         [--physics paper] [--seed 0] [--out build/bench_optimal.jsonl] [--refine] [--thrust] [--interleave]
+        [--airframes hexacopter,quadcopter,tilted]
 
 Bodies: N hover-feasible random genomes (6 arms, fixed seed) and N mutants of the hexacopter
 (1-3 gene mutations by the evolution's operator), each on every track, one core per solve. Each
@@ -116,6 +117,9 @@ def main(argv=None):
     ap.add_argument("--refine", action="store_true")
     ap.add_argument("--thrust", action="store_true")
     ap.add_argument("--no-sim", action="store_true", help="skip `hexsitl bench sim`")
+    ap.add_argument("--airframes", default=None,
+                    help="comma-separated bundled airframe names (or TOML paths) to solve instead of the random "
+                         "bodies and mutants (e.g. realistic physics for the bundled airframes)")
     ap.add_argument("--interleave", action="store_true",
                     help="solve random-0, mutant-0, random-1, ... (a run stopped early has both kinds)")
     args = ap.parse_args(argv)
@@ -127,9 +131,12 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     done = _done(out)
     tracks = [Track.load(t) for t in args.tracks.split(",")]
-    todo = bodies(args.bodies, args.seed)
+    if args.airframes:
+        todo = [(Path(a).stem if a.endswith(".toml") else a, Airframe.load(a)) for a in args.airframes.split(",")]
+    else:
+        todo = bodies(args.bodies, args.seed)
     if args.interleave:
-        todo.sort(key=lambda item: (int(item[0].rsplit("-", 1)[1]), item[0]))
+        todo.sort(key=lambda item: (int(item[0].rsplit("-", 1)[1]) if item[0][-1].isdigit() else 0, item[0]))
     for label, body in todo:
         for track in tracks:
             if ("solve", label, track.name) in done:

@@ -1,0 +1,82 @@
+"""Compact summary of a `--fitness optimal` evolution run, small enough to commit beside its lab note.
+
+    hexsitl runs show runs/opt-circle-around --json > build/opt-circle-around.json
+    python benchmarks/optimal_search_summary.py build/opt-circle-around.json \
+        --what "hexsitl evolve --task circle --preset optimal --init around:hexacopter ..." \
+        --out docs/results/optimal/opt-circle-around.summary.json [--bodies docs/results/optimal/around-circle]
+
+It keeps the run's config, the per-generation table (best and mean optimal fitness, the best
+body's total time: the tie-break), the final and the initial best bodies (genome, fitness, total
+and steady-lap time), the bodies that did not solve (with IPOPT's reason) and every body's
+(id, generation, fitness, total time). --bodies also writes the two best bodies as airframe TOML.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+from pathlib import Path
+
+
+def _key(ind) -> tuple:
+    o = ind.get("optimal") or {}
+    return (-(ind.get("fitness") or 0.0), o.get("total_time") or float("inf"), ind["id"])
+
+
+def _body(ind) -> dict:
+    o = ind.get("optimal") or {}
+    return {"id": ind["id"], "generation": ind["generation"], "fitness": ind["fitness"],
+            "total_time": o.get("total_time"), "steady_lap_time": o.get("steady_lap_time"),
+            "genome": ind["genome"], "parent": ind.get("parent"), "mutation": ind.get("mutation")}
+
+
+def summarise(run: dict, what: str) -> dict:
+    import hexsitl
+
+    inds = {i["id"]: i for i in run["individuals"]}
+    gens = []
+    for g in run["generations"]:
+        best = min((inds[i] for i in g["population"]), key=_key)
+        gens.append({"generation": g["generation"], "best_fitness": g["best_fitness"],
+                     "mean_fitness": g["mean_fitness"], "diversity": g["diversity"],
+                     "best_id": best["id"], "best_total_time": (best.get("optimal") or {}).get("total_time")})
+    first = min((i for i in inds.values() if i["generation"] == 0), key=_key)
+    unsolved = [{"id": i["id"], "generation": i["generation"], "reason": (i.get("optimal") or {}).get("reason")
+                 or i.get("reason")} for i in inds.values() if not (i.get("optimal") or {}).get("converged")]
+    return {"what": what, "date": datetime.date.today().isoformat(), "hexsitl": hexsitl.__version__,
+            "config": run["config"], "baseline": run.get("baseline"), "baseline_fitness": run.get("baseline_fitness"),
+            "generations": gens, "best": _body(inds[run["best_individual"]]), "initial_best": _body(first),
+            "unsolved": unsolved,
+            "fitness_all": [[i["id"], i["generation"], i["fitness"], (i.get("optimal") or {}).get("total_time")]
+                            for i in sorted(inds.values(), key=lambda i: i["id"])]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_json", help="`hexsitl runs show RUN --json` output")
+    ap.add_argument("--what", required=True, help="the command that made the run")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--bodies", help="folder for best.toml and initial_best.toml")
+    args = ap.parse_args()
+    run = json.loads(Path(args.run_json).read_text())
+    summary = summarise(run, args.what)
+    Path(args.out).write_text(json.dumps(summary, indent=None, separators=(",", ":")) + "\n")
+    if args.bodies:
+        import numpy as np
+
+        from hexsitl.models.airframe import Airframe
+
+        folder = Path(args.bodies)
+        folder.mkdir(parents=True, exist_ok=True)
+        for name in ("best", "initial_best"):
+            body = Airframe.from_genome(np.asarray(summary[name]["genome"], dtype=float))
+            body.save(folder / f"{name}.toml")
+    print("generation | best | mean | best's total time (s)")
+    for g in summary["generations"]:
+        print(f"{g['generation']} | {g['best_fitness']:g} | {g['mean_fitness']:.2f} | {g['best_total_time']}")
+    print(f"unsolved {len(summary['unsolved'])} of {len(summary['fitness_all'])}")
+
+
+if __name__ == "__main__":
+    main()
