@@ -2,7 +2,7 @@
 
     python benchmarks/bench_optimal.py [--bodies N] [--tracks circle,slalom,shuttlerun,figure8]
         [--physics paper] [--seed 0] [--out build/bench_optimal.jsonl] [--refine] [--thrust] [--interleave]
-        [--airframes hexacopter,quadcopter,tilted]
+        [--airframes hexacopter,quadcopter,tilted] [--report]
 
 Bodies: N hover-feasible random genomes (6 arms, fixed seed) and N mutants of the hexacopter
 (1-3 gene mutations by the evolution's operator), each on every track, one core per solve. Each
@@ -120,6 +120,7 @@ def main(argv=None):
     ap.add_argument("--airframes", default=None,
                     help="comma-separated bundled airframe names (or TOML paths) to solve instead of the random "
                          "bodies and mutants (e.g. realistic physics for the bundled airframes)")
+    ap.add_argument("--report", action="store_true", help="print the report of --out and exit (solves nothing)")
     ap.add_argument("--interleave", action="store_true",
                     help="solve random-0, mutant-0, random-1, ... (a run stopped early has both kinds)")
     args = ap.parse_args(argv)
@@ -130,6 +131,9 @@ def main(argv=None):
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     done = _done(out)
+    if args.report:
+        report(done, args)
+        return
     tracks = [Track.load(t) for t in args.tracks.split(",")]
     if args.airframes:
         todo = [(Path(a).stem if a.endswith(".toml") else a, Airframe.load(a)) for a in args.airframes.split(",")]
@@ -180,6 +184,17 @@ def main(argv=None):
     report(done, args)
 
 
+def _guess(row) -> str:
+    """Which of the solver's first-stage guesses (hexsitl.optimal.solve.GUESSES) a converged row came from."""
+    names = [st.get("name", "") for st in row.get("stages") or []
+             if st.get("name", "").startswith(("fixed times", "minimum time"))]
+    last = names[-1] if names else ""
+    for label in ("hover attitude, half speed", "hover attitude"):
+        if label in last:
+            return label
+    return ""
+
+
 def report(done: dict, args) -> None:
     solves = [r for (k, _, _), r in done.items() if k == "solve"]
     print(f"\n{len(solves)} solves ({args.physics} physics)")
@@ -194,6 +209,9 @@ def report(done: dict, args) -> None:
         if tracked:
             print(f"{track:>10}: tracker gates / optimal fitness: median {np.median(tracked):.2f}, "
                   f">= 0.95 in {sum(1 for x in tracked if x >= 0.95)}/{len(tracked)}")
+        guesses = [_guess(r) for r in ok]
+        print(f"{track:>10}: solved from the guess: " + ", ".join(
+            f"{g or 'level'} {guesses.count(g)}" for g in ("", "hover attitude", "hover attitude, half speed")))
         print(f"{track:>10}: solved {len(ok)}/{len(rows)} ({100 * len(ok) / max(len(rows), 1):.0f} %)  "
               f"solve wall s median {np.median(t):.1f} p95 {np.percentile(t, 95):.1f} max {t.max():.1f}  "
               f"CPU s median {np.median(cpu):.1f} p95 {np.percentile(cpu, 95):.1f} max {cpu.max():.1f}  "
