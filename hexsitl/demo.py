@@ -57,6 +57,8 @@ from hexsitl.optimal.config import FITNESS_SECONDS
 from hexsitl.optimal.gates import tile_steady
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground_station import MissionFlight, fly_mission
+from hexsitl.sitl.navigator import OPTIMAL_PLAN as MISSION_START
+from hexsitl.sitl.navigator import RACE_START
 from hexsitl.sitl.optimal_pilot import OptimalPilot
 from hexsitl.tracks import Track
 from hexsitl.tracks.plot import save_track_png
@@ -70,10 +72,6 @@ SETPOINTS = ((0.0, 0.0, -1.0), (1.0, 0.0, -1.0), (1.0, 1.0, -2.0))
 REPLAY_FILE = "best-race.html"
 #: frames per second of flight time in that replay
 REPLAY_FPS = 25.0
-#: the STATUSTEXT with which the optimal pilot starts its race (hexsitl.sitl.navigator)
-RACE_START = "optimal: race start"
-#: the optimal pilot's first STATUSTEXT in Mission (its leg plan), said in the step the Mission command arrived
-MISSION_START = "pilot optimal: "
 
 
 @dataclass(frozen=True)

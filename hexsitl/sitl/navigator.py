@@ -71,6 +71,12 @@ def same_gates(a, b, tol: float = 0.05) -> bool:
     return pa.shape == pb.shape and bool(np.all(np.abs(pa - pb) <= tol))
 
 
+#: the STATUSTEXT with which the optimal leg starts its clock (followed by its gates and the optimum)
+RACE_START = "optimal: race start"
+#: the optimal pilot's leg-plan STATUSTEXT, the first it says in Mission (`ensure_plan`)
+OPTIMAL_PLAN = "pilot optimal: "
+
+
 class Navigator:
     """Mission navigation of one vehicle (see the module doc).
 
@@ -228,7 +234,7 @@ class Navigator:
         self.v.phase = Phase.OPTIMAL
         self.optimal_step = 0
         p = self.optimal  # the trajectory's gates in 12 s from its start, and the body's optimal fitness
-        self.v.say(Severity.INFO, f"optimal: race start, {p.fitness} in 12 s (optimum {p.optimum})")
+        self.v.say(Severity.INFO, f"{RACE_START}, {p.fitness} in 12 s (optimum {p.optimum})")
 
     # ---- flying the legs ------------------------------------------------------------------------
     def activate(self) -> None:
