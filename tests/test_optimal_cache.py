@@ -48,6 +48,19 @@ def test_the_key_names_every_input_of_a_solve(monkeypatch):
     assert base not in others.values() and len(set(others.values())) == len(others)
     monkeypatch.setattr(cache, "SOLVER_VERSION", cache.SOLVER_VERSION + 1)
     assert cache.body_key(body, track, "paper") != base  # a new formulation never reads an old entry
+    monkeypatch.setattr(cache, "SOLVER_VERSION", cache.SOLVER_VERSION - 1)
+    assert cache.body_key(body, track, "paper") == base
+    stack = {**cache.solver_stack(), "casadi": "0.0.1"}
+    monkeypatch.setattr(cache, "solver_stack", lambda: stack)
+    assert cache.body_key(body, track, "paper") != base  # another CasADi build is another optimum
+
+
+def test_a_result_names_its_stack():
+    import casadi
+
+    from hexsitl.optimal.stack import solver_stack
+
+    assert solver_stack() == {"casadi": casadi.__version__, "numpy": np.__version__}
 
 
 def test_records_round_trip_and_misses(root):

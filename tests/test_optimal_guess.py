@@ -1,8 +1,14 @@
 """The solver's ladder of first-stage guesses: a body that hovers inverted starts level (as the
-fitness flight starts it); the level guess fails for it, the guess at its hover attitude solves."""
+fitness flight starts it); when the level guess fails for it, the guess at its hover attitude solves.
+
+Whether IPOPT fails from the level guess for a given body depends on the CasADi/IPOPT build
+(this body's level guess failed on shuttlerun with CasADi 3.8.1 and solves with 3.8.2), so the
+ladder's test makes the level guess's first stage fail by construction and checks what follows.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -59,12 +65,24 @@ def test_realistic_physics_starts_at_the_hover_attitude(inverted):
     np.testing.assert_array_equal(level[6:8], [0.0, 0.0])  # paper physics: level
 
 
-def test_an_inverted_body_solves_from_its_hover_attitude(inverted):
+def test_an_inverted_body_solves_from_its_hover_attitude(inverted, monkeypatch):
+    import hexsitl.optimal.solve as solve
+
+    real = solve._run
+
+    def level_guess_fails(solver, name, **kw):  # the level guess's stage 1 reports IPOPT's infeasibility
+        stage, w = real(solver, name, **kw)
+        if name == "fixed times, minimum effort":
+            stage = dataclasses.replace(stage, status="Infeasible_Problem_Detected")
+        return stage, w
+
+    monkeypatch.setattr(solve, "_run", level_guess_fails)
     track = Track.load("shuttlerun")
     r = solve_optimal(inverted, track, PAPER, OptimalConfig())
     names = [s.name for s in r.stages]
-    assert names[0] == "fixed times, minimum effort" and not r.stages[0].acceptable  # the level guess fails
-    assert "fixed times, minimum effort (hover attitude)" in names
+    assert names[0] == "fixed times, minimum effort" and not r.stages[0].acceptable  # the level guess failed
+    assert names[1] == "fixed times, minimum effort (hover attitude)"  # so the next guess ran, and led on
+    assert all(name.endswith("(hover attitude)") or "grid" in name for name in names[1:])
     assert r.converged and r.fitness is not None and r.fitness > 0
     pos, att = replay_errors(r, inverted, PAPER)
     assert pos < 1e-6 and att < 1e-6  # the simulator's own step, as for every solve
@@ -72,3 +90,12 @@ def test_an_inverted_body_solves_from_its_hover_attitude(inverted):
     assert env == own == len(r.crossings)
     again = solve_optimal(inverted, track, PAPER, OptimalConfig())  # deterministic through the ladder
     assert again.fitness == r.fitness and again.total_time == r.total_time
+
+
+def test_the_ladder_is_not_used_when_the_level_guess_solves(inverted):
+    """A solve that converges from the first guess never runs the later ones."""
+    track = Track.load("circle")
+    r = solve_optimal(inverted, track, PAPER, OptimalConfig())
+    if not r.stages[0].acceptable:
+        pytest.skip("this CasADi/IPOPT build fails the level guess here: the test above covers the ladder")
+    assert not any("hover attitude" in s.name or "half speed" in s.name for s in r.stages)

@@ -14,16 +14,18 @@ import pytest
 pytest.importorskip("onnxruntime")
 pytest.importorskip("pymavlink")
 
+from hexsitl.env.fitness import fitness_start  # noqa: E402
 from hexsitl.models.control import PositionController  # noqa: E402
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
 from hexsitl.sitl.leg_plan import Envelope, Pilot, PilotMode, plan_legs  # noqa: E402
 from hexsitl.sitl.mission import Mission, MissionItem  # noqa: E402
-from hexsitl.sitl.modes import CommandResult, FlightMode, Severity  # noqa: E402
+from hexsitl.sitl.modes import CommandResult, FlightMode, Phase, Severity  # noqa: E402
+from hexsitl.sitl.navigator import ENTRY_SETTLED, ENTRY_YAW  # noqa: E402
 from hexsitl.sitl.params import ParamStore  # noqa: E402
 from hexsitl.sitl.policy_pilot import OnnxPilot  # noqa: E402
-from hexsitl.sitl.preflight import check_policy  # noqa: E402
+from hexsitl.sitl.preflight import check_policy, policy_start  # noqa: E402
 from hexsitl.sitl.vehicle import Vehicle  # noqa: E402
 from hexsitl.tracks import load_track  # noqa: E402
 
@@ -129,6 +131,26 @@ def test_auto_flies_its_own_track_with_the_policy_once_then_holds():
     assert v.mode is FlightMode.HOLD and texts[-1] == "mission complete: hold"
     fly(v, 1.0, lambda v: False)
     assert v.mission_state == "complete" and v.tracker.done  # no second lap
+
+
+def test_preflight_starts_where_the_mission_hands_over():
+    """The preflight flies the policy from the state the navigator hands an own-track mission over
+    in: the fitness flight's start position and yaw, at the hover attitude (not 1 m before gate 0)."""
+    v = vehicle(mission=Mission.from_track(load_track("circle"), HOME))
+    body, cfg, track = v.sim.airframes[0], v.config, v.navigator.pilot_track()
+    x0 = policy_start(v.ctrl, body, cfg, track)
+    assert np.allclose(x0[0:3], track.start_position)
+    assert np.allclose(x0[3:6], 0.0)
+    assert np.allclose(v.ctrl.hover_state(x0[0:3], float(v.ctrl.body_yaw(x0[None])[0])), x0)  # a hover
+    rest = fitness_start(body, track, cfg)
+    assert float(v.ctrl.body_yaw(x0[None])[0]) == pytest.approx(float(v.ctrl.body_yaw(rest[None])[0]))
+    assert v.arm() is CommandResult.ACCEPTED and v.preflight.ok
+    assert v.start_mission() is CommandResult.ACCEPTED
+    _, texts, handed = fly(v, 20, lambda v: v.phase is Phase.POLICY)
+    assert handed and "policy: takes over at gate 0" in texts
+    assert np.linalg.norm(v.state[0:3] - x0[0:3]) <= ENTRY_SETTLED + 1e-9
+    assert np.linalg.norm(v.state[3:6]) < ENTRY_SETTLED
+    assert abs(v.relative_yaw() - float(v.ctrl.body_yaw(x0[None])[0])) < ENTRY_YAW
 
 
 @pytest.mark.parametrize("end, mode", [(1, FlightMode.LAND), (2, FlightMode.RTL)])

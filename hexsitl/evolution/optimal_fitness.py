@@ -69,7 +69,8 @@ def _summary(result: OptimalResult) -> dict:
     return {"converged": result.converged, "status": result.status, "reason": result.reason,
             "fitness": result.fitness, "total_time": result.total_time, "lap_times": list(result.lap_times),
             "steady_lap_time": result.steady_lap_time, "peak_speed": result.peak_speed,
-            "peak_tilt_deg": d["peak_tilt_deg"], "stages": [[s.name, s.status, s.iterations] for s in result.stages]}
+            "peak_tilt_deg": d["peak_tilt_deg"], "stages": [[s.name, s.status, s.iterations] for s in result.stages],
+            "stack": d["stack"]}
 
 
 def _failure(reason: str, status: str) -> dict:

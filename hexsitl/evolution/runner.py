@@ -303,10 +303,15 @@ class _Loop:
         initial = by_id[first.population[0]]
         if self.cfg.fresh_initial_best and initial.id != best.id:
             groups.append((initial, body_tasks(TaskKind.FRESH_FIRST, initial)))
-        tasks = [self.baseline_task(TaskKind.FRESH_BASELINE, r, Stream.FRESH) for r in range(k)]
+        columns = [[self.baseline_task(TaskKind.FRESH_BASELINE, r, Stream.FRESH) for r in range(k)]]
         untrained: list[IndividualTask] = []
         for rec, group in groups:
-            (tasks if trainable(rec) else untrained).extend(group)
+            if trainable(rec):
+                columns.append(group)
+            else:
+                untrained.extend(group)
+        # replicate by replicate: a verdict stopped part-way has the same K for every body so far
+        tasks = [column[r] for r in range(k) for column in columns]
         self.train(tasks, untrained)
 
     def drive(self) -> None:

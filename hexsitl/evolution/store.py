@@ -139,9 +139,10 @@ class RunStore:
                 if statement.strip():
                     conn.execute(statement)
             from hexsitl import __version__
+            from hexsitl.optimal.stack import solver_stack
 
             meta = {"format": "hexsitl-run", "schema_version": SCHEMA_VERSION,
-                    "hexsitl_version": __version__, "config": config.to_dict(),
+                    "hexsitl_version": __version__, "stack": solver_stack(), "config": config.to_dict(),
                     "created": now(), "status": "created"}
             conn.executemany(_insert("meta"), [(k, _json(v)) for k, v in meta.items()])
             conn.execute("COMMIT")

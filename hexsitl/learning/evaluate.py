@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from hexsitl.actions import actions_to_commands, commands_to_actions
-from hexsitl.env.config import CrashReason, EnvConfig, StartConfig
+from hexsitl.env.config import CrashReason, EnvConfig
 from hexsitl.env.core import StepOut
 from hexsitl.env.factory import make_core, resolve_inputs
+from hexsitl.env.fitness import fitness_env
 from hexsitl.errors import TrainingError
 from hexsitl.learning import artifacts as art
 from hexsitl.learning.config import TrainConfig
@@ -117,8 +118,7 @@ def evaluation_config(physics) -> EnvConfig:
     physics: a physics name ("paper" | "realistic": its default settings) or a full PhysicsConfig
     (an exported policy's own settings, control rate included).
     """
-    config = physics if isinstance(physics, PhysicsConfig) else PhysicsConfig(physics)
-    return EnvConfig(physics=config, start=StartConfig(enabled=False))
+    return fitness_env(physics if isinstance(physics, PhysicsConfig) else PhysicsConfig(physics))
 
 
 def fly(policy, airframe, track, env_config: EnvConfig) -> tuple[StepOut, EvalFlight]:

@@ -11,7 +11,8 @@ pilot's reference and gains).
 
 The key (`optimum_key`) is a sha256 of everything a solve depends on: the body (genome and
 propeller), the whole track (its data, as `Track.to_dict` writes it), the start (None: the track
-start), the physics config, the solver's settings (`OptimalConfig`), `SOLVER_VERSION`, and the
+start), the physics config, the solver's settings (`OptimalConfig`), `SOLVER_VERSION`, the numeric
+stack (`stack.solver_stack`: CasADi's and numpy's versions, which move IPOPT's local optimum), and the
 caller's own settings (`extra`: the tracker's weights of the pilot's arrays). A change of any of
 them is another key, so a stale entry is never read; nothing is ever invalidated in place.
 Writes are atomic (a temporary file renamed into place), so concurrent writers never leave half
@@ -32,6 +33,7 @@ import numpy as np
 
 from hexsitl.models.dynamics import Physics, PhysicsConfig
 from hexsitl.optimal.config import OptimalConfig
+from hexsitl.optimal.stack import solver_stack
 
 #: bumped whenever hexsitl/optimal changes what a solve returns (its formulation, stages, the
 #: tracker's gains): every entry written before is then another key, never read again
@@ -61,7 +63,8 @@ def optimum_key(genome, propeller: str, track, physics, settings: OptimalConfig 
     and `extra` (JSON-able settings of the caller's own, e.g. the pilot's tracker weights)."""
     g = [[float(v).hex() for v in arm] for arm in np.asarray(genome, dtype=float)]
     s = settings.to_dict() if isinstance(settings, OptimalConfig) else dict(settings)
-    blob = {"solver_version": SOLVER_VERSION, "genome": g, "propeller": str(propeller), "track": track.to_dict(),
+    blob = {"solver_version": SOLVER_VERSION, "stack": solver_stack(), "genome": g, "propeller": str(propeller),
+            "track": track.to_dict(),
             "physics": repr(_physics(physics)), "settings": s,
             "start": None if start is None else [float(v).hex() for v in np.asarray(start, dtype=float)],
             "extra": extra or {}}

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from hexsitl.env.config import EnvConfig, StartConfig
-from hexsitl.env.core import body_hover_starts
-from hexsitl.env.starts import start_states
+from hexsitl.env.fitness import fitness_env, fitness_start
 from hexsitl.errors import ConfigError
-from hexsitl.models.dynamics import PhysicsConfig, state_size
 from hexsitl.optimal.config import OptimalConfig
+
+#: the fitness flight's start (hexsitl.env.fitness): where every optimal flight from rest begins
+start_state = fitness_start
+__all__ = ["Plan", "fitness_env", "make_plan", "start_state"]
 
 
 @dataclass(frozen=True)
@@ -50,17 +49,3 @@ def make_plan(track, config: OptimalConfig) -> Plan:
     periodic = bool(config.periodic and track.loop)
     total = startup + (g if periodic else 0)
     return Plan(tuple(i % g for i in range(total)), startup if periodic else None, g)
-
-
-def fitness_env(physics: PhysicsConfig) -> EnvConfig:
-    """The env of the fitness flight (the track's fixed start and its own bounds), as `evaluate` flies it."""
-    return EnvConfig(physics=physics, start=StartConfig(enabled=False))
-
-
-def start_state(airframe, track, physics: PhysicsConfig) -> np.ndarray:
-    """(nx,) the fitness flight's start: at rest at the track start, as the racing env starts it."""
-    env = fitness_env(physics)
-    quat, omega = body_hover_starts([airframe], env)
-    x, _ = start_states(env, track, np.array([0]), np.array([0]), 0, quat, omega,
-                        state_size(physics.physics, airframe.n_rotors))
-    return x[0]

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexsitl.models.dynamics import Physics
+from hexsitl.optimal.stack import solver_stack
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,6 +118,7 @@ class OptimalResult:
             "solve_cpu_seconds": r(sum(s.cpu_seconds for s in self.stages), 3),
             "dt": self.dt, "samples": None if self.t is None else int(self.t.size),
             "stages": [s.to_dict() for s in self.stages],
+            "stack": solver_stack(),
         }
 
 

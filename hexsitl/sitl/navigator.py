@@ -40,7 +40,7 @@ from hexsitl.sitl.leg_plan import LegPlan, Pilot, PilotMode, plan_legs
 from hexsitl.sitl.model_leg import ModelLeg
 from hexsitl.sitl.modes import FlightMode, Phase, Severity
 from hexsitl.sitl.optimal_pilot import TRACK_LOST, OptimalPilot, trajectory_start
-from hexsitl.sitl.preflight import PreflightResult, check_optimal
+from hexsitl.sitl.preflight import PreflightResult, check_optimal, inside_box, start_yaw
 
 if TYPE_CHECKING:
     from hexsitl.sitl.vehicle import Vehicle
@@ -174,8 +174,20 @@ class Navigator:
             point = np.asarray(own.start_position, dtype=float)  # the fitness flight's start
         else:
             point = track.gate_positions[k] - ENTRY_OFFSET * track.gate_normals[k]
-        lo, hi = np.asarray(track.bounds_min) + 0.5, np.asarray(track.bounds_max) - 0.5
-        return np.clip(point, lo, hi)
+        return inside_box(track, point)
+
+    def entry_yaw(self) -> float | None:
+        """The yaw (rad, the PositionController's) the body must face at the entry point, or None
+        for any: the optimal trajectory's start yaw, or the fitness start's for a policy taking
+        over at gate 0 of its own track (the state its preflight check flew from)."""
+        assert self.tracker is not None
+        v = self.v
+        if self.flying is Pilot.OPTIMAL and self.optimal is not None:
+            return float(v.ctrl.body_yaw(self.optimal.start[None])[0])
+        if self.flying is Pilot.POLICY and self.tracker.target == 0 and self.is_own_track():
+            own = self.pilot_track()
+            return start_yaw(v.ctrl, v.sim.airframes[0], v.config, own)
+        return None
 
     def set_mission(self, mission) -> None:
         """Replace the mission (None: clear it); a mission in flight restarts at its first gate."""
@@ -294,17 +306,16 @@ class Navigator:
             v.phase = Phase.APPROACH
             self.arrived_time = 0.0
             v.start_ramp(entry)
-            if pilot is Pilot.OPTIMAL:  # face the trajectory's start yaw, as it starts
-                assert self.optimal is not None
-                v.yaw_sp = float(v.ctrl.body_yaw(self.optimal.start[None])[0])
+            yaw = self.entry_yaw()
+            if yaw is not None:  # face the start yaw, as the pilot's start state does
+                v.yaw_sp = yaw
 
     def _facing_start(self) -> bool:
-        """Whether the body faces the optimal trajectory's start yaw within ENTRY_YAW (always true
-        for a policy leg, which is handed over at any yaw)."""
-        if self.flying is not Pilot.OPTIMAL or self.optimal is None:
+        """Whether the body faces the entry yaw within ENTRY_YAW (always true where any yaw does)."""
+        yaw = self.entry_yaw()
+        if yaw is None:
             return True
-        ctrl = self.v.ctrl
-        err = float(ctrl.body_yaw(self.optimal.start[None])[0]) - self.v.relative_yaw()
+        err = yaw - self.v.relative_yaw()
         return abs((err + np.pi) % (2 * np.pi) - np.pi) < ENTRY_YAW
 
     def _hand_over(self) -> None:

@@ -1,11 +1,14 @@
 """The policy's preflight check: fly it for a few simulated seconds in a throwaway simulator.
 
 Before the vehicle arms with the policy as pilot, `check_policy` starts a fresh Simulator of the
-same body and physics at a hover 1 m before the first gate of the policy's own track, aimed at
-it (where hexsitl's training episodes start, StartConfig.gate_offset), and lets the policy fly for
-HX_PF_TIME seconds. It fails when the state stops being finite, the body leaves the track's
-crash box (the env's out-of-bounds rule, EnvConfig.bounds, which includes the ground), or the
-policy outputs a non-finite command. The vehicle's own simulator and state are never touched.
+same body and physics in the state in which the navigator hands a mission on the policy's own
+track over to it (`policy_start`): a settled hover at the fitness flight's start position (kept
+ENTRY_MARGIN inside the track's box), facing as the fitness flight starts. That is the start the
+policy's fitness was measured from (at rest at the track start), held at the body's hover attitude
+as the PositionController leaves it. The policy flies HX_PF_TIME seconds from there. The check
+fails when the state stops being finite, the body leaves the track's crash box (the env's
+out-of-bounds rule, EnvConfig.bounds, which includes the ground), or the policy outputs a
+non-finite command. The vehicle's own simulator and state are never touched.
 
 The optimal pilot's check (`check_optimal`) is the same throwaway flight of its tracker: from the
 optimal trajectory's start state (at rest where its leg begins: the takeoff point or the track
@@ -21,13 +24,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hexsitl.env.config import EnvConfig, StartConfig
+from hexsitl.env.config import EnvConfig
+from hexsitl.env.fitness import fitness_start
 from hexsitl.optimal.config import FITNESS_SECONDS
 from hexsitl.simulator import Simulator
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground import inside
 
-ENTRY_OFFSET = StartConfig().gate_offset  # m before gate 0, where training episodes start
+#: m: a hand-over point is kept this far inside the track's box (the navigator's entry points)
+ENTRY_MARGIN = 0.5
 
 
 @dataclass(frozen=True)
@@ -44,20 +49,31 @@ class PreflightResult:
     trajectory: int | None = None
 
 
-def start_state(controller, track) -> np.ndarray:
-    """Hover state (nx,) ENTRY_OFFSET m before gate 0 of `track`, facing through it."""
-    pos = track.gate_positions[0] - ENTRY_OFFSET * track.gate_normals[0]
-    yaw = float(track.gate_yaws[0]) - float(controller.linearisation.euler_hover[2])
-    return controller.hover_state(pos, yaw)
+def inside_box(track, point) -> np.ndarray:
+    """(3,) `point` (NED m) moved ENTRY_MARGIN inside the track's box where it is closer to a face."""
+    lo, hi = np.asarray(track.bounds_min, float) + ENTRY_MARGIN, np.asarray(track.bounds_max, float) - ENTRY_MARGIN
+    return np.clip(np.asarray(point, dtype=float), lo, hi)
+
+
+def start_yaw(controller, airframe, config, track) -> float:
+    """The yaw (rad, relative to the hover attitude: the PositionController's) of the fitness start."""
+    return float(controller.body_yaw(fitness_start(airframe, track, config)[None])[0])
+
+
+def policy_start(controller, airframe, config, track) -> np.ndarray:
+    """Hover state (nx,) where a mission on the policy's own `track` is handed over to it: the
+    fitness flight's start position (inside_box) and yaw, at the hover attitude."""
+    return controller.hover_state(inside_box(track, track.start_position),
+                                  start_yaw(controller, airframe, config, track))
 
 
 def check_policy(pilot, airframe, config, controller, track, seconds: float) -> PreflightResult:
-    """Fly `pilot` (an OnnxPilot) on `track` for `seconds` from a hover; see the module doc."""
+    """Fly `pilot` (an OnnxPilot) on `track` for `seconds` from its hand-over hover; see the module doc."""
     if track is None:
         return PreflightResult(False, "no track to fly", 0.0, 0)
     sim = Simulator(airframe, config)
     lo, hi = EnvConfig().bounds(track)
-    state = start_state(controller, track)
+    state = policy_start(controller, airframe, config, track)
     tracker = GateTracker(track)
     tracker.resync(state[0:3])
     dt = float(config.dt)
