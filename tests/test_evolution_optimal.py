@@ -142,6 +142,32 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(tmp_path, reference):
     assert _files(run) == _files(reference[0])
 
 
+def test_a_search_resumed_on_another_numeric_stack_is_refused(tmp_path, reference):
+    """IPOPT's optima move with the CasADi build: a search that started on one stack does not
+    go on under another (one line, exit 2, nothing lost); once the search is done, it resumes."""
+    from hexsitl.evolution.runner import run as drive
+    from hexsitl.evolution.runner import start_run
+    from hexsitl.optimal.stack import solver_stack
+
+    run = tmp_path / "run"
+    store = start_run(run, CONFIG)
+    assert store.meta("stack") == solver_stack()  # recorded at the start
+    store.set_meta("stack", {"casadi": "3.0.0", "numpy": solver_stack()["numpy"]})
+    store.close()
+    proc = _cli_process(["evolve", "--resume", run, "--quiet"])
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 2 and len(err.strip().splitlines()) == 1, err
+    assert "started on casadi 3.0.0" in err and f"this environment has casadi {solver_stack()['casadi']}" in err
+    assert len(_recorded(run)) == 0 and not list(run.glob("ind/*"))  # nothing ran, nothing lost
+    # a search that had finished (only the PPO verdict left) resumes on any stack
+    other = tmp_path / "other"
+    evolve(CONFIG, other, ExecutionConfig(backend="inline"))
+    with RunStore.open(other, readonly=False) as st:
+        st.set_meta("stack", {"casadi": "3.0.0", "numpy": "1.0"})
+        st.set_meta("status", "interrupted")
+    drive(other, ExecutionConfig(backend="inline"))
+
+
 def _task(tmp_path, genome, key="ind/00000") -> IndividualTask:
     out = tmp_path / key
     out.mkdir(parents=True)

@@ -96,6 +96,24 @@ def _check_inertia_model(store: RunStore) -> None:
                         "one run: start a new run (its records stay readable by report and runs)")
 
 
+def _check_solver_stack(store: RunStore) -> None:
+    """RunStoreError when resuming an optimal-fitness search on another numeric stack than it started
+    on: IPOPT's local optima move with the CasADi build (docs/optimal.md, "Determinism"), so its
+    fitnesses would mix two solvers. A finished search (only the PPO verdict left) resumes anywhere."""
+    recorded = store.meta("stack")
+    if not store.config.optimal or recorded is None:
+        return
+    from hexsitl.optimal.stack import solver_stack
+
+    here = solver_stack()
+    if recorded == here or len(store.generations()) > store.config.generations:
+        return
+    raise RunStoreError(f"{store.run_dir}: its optimal-fitness search started on casadi {recorded.get('casadi')}, "
+                        f"numpy {recorded.get('numpy')}; this environment has casadi {here['casadi']}, numpy "
+                        f"{here['numpy']}, whose solves differ: resume it where those versions are installed "
+                        "(pip install casadi==...), or start a new run")
+
+
 def start_run(run_dir, config: EvolutionConfig) -> RunStore:
     """Create a run folder: the store, config.toml, the track and the baseline body."""
     from hexsitl.models.airframe import Airframe
@@ -352,6 +370,7 @@ def run(run_dir, execution: ExecutionConfig | None = None,
         if store.meta("status") == "finished":
             return store.run_dir
         _check_inertia_model(store)
+        _check_solver_stack(store)
         loop = _Loop(store, execution, on_progress)
         loop.backend = make_backend(execution, store.config.evaluator, store.config.dynamics_window,
                                     store.config.threads)
