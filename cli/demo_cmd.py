@@ -140,12 +140,24 @@ class _Printer:
             click.echo(f"FMU -> {shown / r.fmu}")
         elif step is Step.SITL_FLIGHT and r is not None:
             hb = r.heartbeat
+            from hexsitl.demo import policy_race  # loaded with Step in __init__
+
+            c = self.config
+            race = policy_race(r, c.sitl_mission_s)
+            assert race is not None
+            mission = c.sitl_mission_s + c.sitl_approach_s
             click.echo(f"heartbeat {dict(type=hb.type, autopilot=hb.autopilot, sysid=hb.sysid, compid=hb.compid)}; "
                        f"takeoff to {r.takeoff_altitude:.2f} m; the model-based controller brings it to rest at the "
-                       f"track's start, then the policy races; the mission runs {self.config.sitl_mission_s:g} s of "
-                       f"simulated time, the approach included")
-            click.echo(f"{r.gates_reached} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: "
-                       f"{self.evaluation_gates}); landed {r.landed}, disarmed {r.disarmed}")
+                       f"track's start, then the policy races; the mission runs {mission:g} s of simulated time, "
+                       f"the approach included")
+            after = race.start - (race.mission_start if race.mission_start is not None else race.start) \
+                if race.start is not None else None
+            takeover = "no take-over heard" if after is None else \
+                f"the policy took over {after:.2f} s after the Mission command"
+            click.echo(f"{takeover}; MISSION_ITEM_REACHED: {_gates(race.gates)} in {c.sitl_mission_s:g} s from its "
+                       f"take-over (the {c.sitl_mission_s:g} s evaluation flight: {self.evaluation_gates}), "
+                       f"{_gates(race.mission_gates)} from the Mission command; landed {r.landed}, "
+                       f"disarmed {r.disarmed}")
         elif step is Step.OPTIMAL_SITL and r is not None:
             if r.skipped is not None:
                 click.secho(f"no optimal pilot flight: {r.skipped}", fg="yellow")
@@ -159,7 +171,7 @@ class _Printer:
                        f"disarmed {f.disarmed}")
             click.echo(f"gates by MISSION_ITEM_REACHED: optimal pilot {_gates(r.gates)} in {r.seconds:g} s from its "
                        f"race start, {_gates(r.mission_gates)} from the Mission command; learned policy "
-                       f"{_gates(r.policy_gates)} in {r.seconds:g} s from its mission's start (approach included); "
+                       f"{_gates(r.policy_gates)} in {r.seconds:g} s from its take-over; "
                        f"the optimum {_gates(r.optimum)} in {r.seconds:g} s")
 
 

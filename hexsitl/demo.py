@@ -58,7 +58,7 @@ from hexsitl.optimal.gates import tile_steady
 from hexsitl.sitl.gates import GateTracker
 from hexsitl.sitl.ground_station import MissionFlight, fly_mission
 from hexsitl.sitl.navigator import OPTIMAL_PLAN as MISSION_START
-from hexsitl.sitl.navigator import RACE_START
+from hexsitl.sitl.navigator import PLAN, POLICY_TAKEOVER, RACE_START
 from hexsitl.sitl.optimal_pilot import OptimalPilot
 from hexsitl.tracks import Track
 from hexsitl.tracks.plot import save_track_png
@@ -88,9 +88,12 @@ class DemoConfig:
     (one: two OpenMP threads collapse when another process holds a core), keeping the best
     evaluated policy every `final_keep_best_every` steps (None: a sixth of final_steps).
     Model-based flight: `setpoint_seconds` s at each of SETPOINTS.
-    SITL flight (`sitl`): the mission runs `sitl_mission_s` simulated s (the evaluation
-    flight's 12 s), the ground station would stop early at `sitl_gate_cap` gates (the time
-    decides), and the whole flight has `sitl_timeout_s` wall-clock s. `sitl_log`: a file name
+    SITL flight (`sitl`): the policy's race is timed over `sitl_mission_s` simulated s (the
+    evaluation flight's 12 s) from its take-over at the track start; its mission runs
+    `sitl_approach_s` s longer, the time the PositionController takes to bring the body there
+    from the takeoff point (the gates in `sitl_mission_s` from the Mission command are counted
+    too). The ground station would stop early at `sitl_gate_cap` gates (the time decides), and
+    the whole flight has `sitl_timeout_s` wall-clock s. `sitl_log`: a file name
     in the output folder for the vehicle's JSON-lines flight log (None: none, as `hexsitl demo`).
     Optimum (`optimal`): the best body's time-optimal flight is solved (seconds) and, with
     `sitl`, raced by the optimal pilot over MAVLink; its mission runs `optimal_approach_s`
@@ -115,6 +118,7 @@ class DemoConfig:
     setpoint_seconds: float = 4.0
     sitl: bool = True
     sitl_mission_s: float = 12.0
+    sitl_approach_s: float = 6.0
     sitl_gate_cap: int = 10_000
     sitl_timeout_s: float = 90.0
     sitl_log: str | None = None
@@ -133,7 +137,7 @@ class DemoConfig:
             raise ConfigError(f"final_keep_best_every must be an integer >= 1, got {self.final_keep_best_every!r}")
         if not (isinstance(self.workers, int) and self.workers >= 0):
             raise ConfigError(f"workers must be an integer >= 0, got {self.workers!r}")
-        for name in ("setpoint_seconds", "sitl_mission_s", "sitl_timeout_s", "optimal_approach_s"):
+        for name in ("setpoint_seconds", "sitl_mission_s", "sitl_timeout_s", "optimal_approach_s", "sitl_approach_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be a positive number of seconds, got {value!r}")
@@ -288,6 +292,31 @@ class OptimumResult:
 
 
 @dataclass(frozen=True)
+class RaceCount:
+    """A pilot's gates over MAVLink, counted two ways.
+
+    start: the vehicle's time (s) of the pilot's race-start STATUSTEXT (the optimal pilot's "race
+    start", the policy's take-over), None if not heard; gates: MISSION_ITEM_REACHED heard in
+    `seconds` from it (what its fitness flight counts); mission_start: the time of the first
+    leg-plan STATUSTEXT (Mission's first step); mission_gates: heard in `seconds` from that
+    (the approach to the pilot's start included).
+    """
+
+    start: float | None
+    gates: int | None
+    mission_start: float | None
+    mission_gates: int | None
+    seconds: float
+
+
+def race_count(flight: MissionFlight, start_text: str, mission_text: str, seconds: float) -> RaceCount:
+    """The RaceCount of `flight` from its STATUSTEXTs starting with `start_text` and `mission_text`."""
+    start, mission = flight.text_time(start_text), flight.text_time(mission_text)
+    return RaceCount(start, None if start is None else flight.gates_within(start, seconds),
+                     mission, None if mission is None else flight.gates_within(mission, seconds), seconds)
+
+
+@dataclass(frozen=True)
 class OptimalSitlResult:
     """The optimal pilot's race over MAVLink (`hexsitl sitl --pilot optimal` with the exported
     policy's body, physics and track), or why there is none.
@@ -300,8 +329,8 @@ class OptimalSitlResult:
     `seconds` from that (the approach to the trajectory's start included: none where the
     trajectory starts at the takeoff point); optimum: the gates of the optimal flight in the
     same `seconds` (the optimal fitness for 12 s);
-    policy_gates: the learned policy's SITL flight's gates (its mission's `seconds`, the approach
-    included); skipped: why there is no flight (no optimum, or the vehicle refused it), else None.
+    policy_gates: the learned policy's SITL gates in `seconds` from its take-over (its RaceCount's
+    gates); skipped: why there is no flight (no optimum, or the vehicle refused it), else None.
     """
 
     flight: MissionFlight | None
@@ -348,6 +377,7 @@ class DemoResult:
 
     replay: the 3-D replay of the best body's race (its file `replay.path`, None when skipped);
     sitl: the SITL flight (hexsitl.sitl.ground_station.MissionFlight), None with `sitl` off;
+    sitl_race: its gates from the policy's take-over and from the Mission command (RaceCount);
     sitl_log: the vehicle's flight log of that flight, None without one. optimum: the best
     body's time-optimal flight, optimal_sitl: the optimal pilot's race over MAVLink (None with
     `optimal` off; optimal_sitl also with `sitl` off).
@@ -365,6 +395,7 @@ class DemoResult:
     sitl_log: Path | None = None
     optimum: OptimumResult | None = None
     optimal_sitl: OptimalSitlResult | None = None
+    sitl_race: RaceCount | None = None
 
 
 class DemoObserver:
@@ -544,8 +575,13 @@ def _sitl_flight(run: _Run) -> MissionFlight | None:
     if not run.config.sitl:
         return None
     c = run.config
-    return fly_mission(run.out / "best.onnx", gates=c.sitl_gate_cap, mission_s=c.sitl_mission_s,
+    return fly_mission(run.out / "best.onnx", gates=c.sitl_gate_cap, mission_s=c.sitl_mission_s + c.sitl_approach_s,
                        timeout_s=c.sitl_timeout_s, log=None if c.sitl_log is None else run.out / c.sitl_log)
+
+
+def policy_race(flight: MissionFlight | None, seconds: float) -> RaceCount | None:
+    """The learned policy's RaceCount: from its take-over STATUSTEXT and from the Mission command."""
+    return None if flight is None else race_count(flight, POLICY_TAKEOVER, PLAN, seconds)
 
 
 def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
@@ -553,9 +589,9 @@ def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
     if not (c.sitl and c.optimal):
         return None
     optimum: OptimumResult | None = run.result(Step.OPTIMUM)
-    policy: MissionFlight | None = run.result(Step.SITL_FLIGHT)
+    policy = policy_race(run.result(Step.SITL_FLIGHT), c.sitl_mission_s)
     fitness = None if optimum is None or optimum.fitness is None else optimum.gates_within(c.sitl_mission_s)
-    policy_gates = None if policy is None else policy.gates_reached
+    policy_gates = None if policy is None else policy.gates
     if optimum is None or optimum.fitness is None:
         status = "not solved" if optimum is None else optimum.status
         return OptimalSitlResult(None, None, None, c.sitl_mission_s, None, policy_gates,
@@ -566,11 +602,9 @@ def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
                              pilot="optimal")
     except SitlError as exc:  # e.g. its preflight failed: arming refused (the vehicle says why)
         return OptimalSitlResult(None, None, None, c.sitl_mission_s, fitness, policy_gates, skipped=str(exc))
-    start, mission = flight.text_time(RACE_START), flight.text_time(MISSION_START)
-    gates = None if start is None else flight.gates_within(start, c.sitl_mission_s)
-    mission_gates = None if mission is None else flight.gates_within(mission, c.sitl_mission_s)
-    return OptimalSitlResult(flight, start, gates, c.sitl_mission_s, fitness, policy_gates,
-                             mission_start=mission, mission_gates=mission_gates)
+    race = race_count(flight, RACE_START, MISSION_START, c.sitl_mission_s)
+    return OptimalSitlResult(flight, race.start, race.gates, c.sitl_mission_s, fitness, policy_gates,
+                             mission_start=race.mission_start, mission_gates=race.mission_gates)
 
 
 #: each step's function, in Step order
@@ -613,7 +647,8 @@ def run_steps(config: DemoConfig, out, observer: DemoObserver | None = None) -> 
                       exports=r[Step.EXPORTS],  # type: ignore[arg-type]
                       sitl=r[Step.SITL_FLIGHT],  # type: ignore[arg-type]
                       sitl_log=Path(config.sitl_log) if config.sitl and config.sitl_log is not None else None,
-                      optimum=r[Step.OPTIMUM], optimal_sitl=r[Step.OPTIMAL_SITL])  # type: ignore[arg-type]
+                      optimum=r[Step.OPTIMUM], optimal_sitl=r[Step.OPTIMAL_SITL],  # type: ignore[arg-type]
+                      sitl_race=policy_race(r[Step.SITL_FLIGHT], config.sitl_mission_s))  # type: ignore[arg-type]
 
 
 def run_demo(config: DemoConfig, out_dir, *, force: bool = False, observer: DemoObserver | None = None) -> DemoResult:

@@ -195,8 +195,23 @@ def test_sitl_flight_agrees_with_its_log(demo):
     assert s.gates_reached == len(s.gate_seqs) and s.gate_seqs == tuple(i % n_gates for i in range(s.gates_reached))
     reached = [e for e in s.events if e.startswith("gate reached: item ")]
     assert [int(e.split()[3]) for e in reached] == list(s.gate_seqs)
-    assert f"mission time of {TINY.sitl_mission_s:g} s over: {s.gates_reached} of {TINY.sitl_gate_cap} gates" \
-        in s.events
+    mission = TINY.sitl_mission_s + TINY.sitl_approach_s  # the approach to the track start, then the race
+    assert f"mission time of {mission:g} s over: {s.gates_reached} of {TINY.sitl_gate_cap} gates" in s.events
+
+
+def test_the_policys_race_is_counted_from_its_take_over(demo):
+    result, _, _, text = demo
+    s, race = result.sitl, result.sitl_race
+    assert race is not None and race.seconds == TINY.sitl_mission_s
+    assert race.mission_start == s.text_time("pilot ") is not None
+    assert race.mission_gates == s.gates_within(race.mission_start, TINY.sitl_mission_s)
+    takeover = s.text_time("policy: takes over at gate ")
+    assert race.start == takeover
+    if takeover is None:  # the tiny policy may fail its preflight: then the model flies and nothing is timed
+        assert race.gates is None and "no take-over heard; MISSION_ITEM_REACHED: - gates" in text
+    else:
+        assert race.start >= race.mission_start and race.gates == s.gates_within(race.start, TINY.sitl_mission_s)
+        assert f"{race.gates} gates in {TINY.sitl_mission_s:g} s from its take-over" in text
 
 
 
@@ -229,7 +244,7 @@ def test_optimal_pilot_races_over_mavlink(demo):
     # the trajectory starts where the takeoff left it: the race starts with the Mission command
     assert r.mission_start == f.text_time("pilot optimal: ") and 0 <= r.race_start - r.mission_start <= 0.02 + 1e-9
     assert r.mission_gates == f.gates_within(r.mission_start, TINY.sitl_mission_s) >= 0.9 * r.optimum
-    assert f.gate_seqs[:4] == (0, 1, 2, 3) and r.policy_gates == result.sitl.gates_reached
+    assert f.gate_seqs[:4] == (0, 1, 2, 3) and r.policy_gates == result.sitl_race.gates
     assert (f"gates by MISSION_ITEM_REACHED: optimal pilot {r.gates} gates in {r.seconds:g} s from its race start, "
             f"{r.mission_gates} gates from the Mission command; learned policy ") in text
     assert f"the optimum {r.optimum} gates in {r.seconds:g} s" in text
@@ -252,8 +267,8 @@ def test_cli_printer_output(demo):
     result, out, _, text = demo
     s = result.sitl
     assert f"ONNX controller -> {out / 'best.onnx'}" in text and f"FMU -> {out / 'best.fmu'}" in text
-    assert f"{s.gates_reached} gates reported by MISSION_ITEM_REACHED (the 12 s evaluation flight: " \
-           f"{result.final.gates}); landed True, disarmed True" in text
+    assert f"(the {TINY.sitl_mission_s:g} s evaluation flight: {result.final.gates}), " \
+           f"{result.sitl_race.mission_gates} gates from the Mission command; landed True, disarmed True" in text
     assert f"training its controller on for {TINY.final_steps / 1e6:g} M steps" in text
     assert text.count("generation ") >= 2 and "heartbeat {'type': 13, 'autopilot': 12, 'sysid': 1, 'compid': 1}" in text
 

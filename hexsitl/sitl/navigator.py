@@ -75,6 +75,10 @@ def same_gates(a, b, tol: float = 0.05) -> bool:
 RACE_START = "optimal: race start"
 #: the optimal pilot's leg-plan STATUSTEXT, the first it says in Mission (`ensure_plan`)
 OPTIMAL_PLAN = "pilot optimal: "
+#: every pilot mode's leg-plan STATUSTEXT starts so (`pilot auto: all legs policy`): said in Mission's first step
+PLAN = "pilot "
+#: the STATUSTEXT with which the policy takes a leg over from the approach (followed by the gate)
+POLICY_TAKEOVER = "policy: takes over at gate "
 
 
 class Navigator:
@@ -326,7 +330,7 @@ class Navigator:
         else:
             assert self.tracker is not None
             self.v.phase = Phase.POLICY
-            self.v.say(Severity.INFO, f"policy: takes over at gate {self.tracker.target}")
+            self.v.say(Severity.INFO, f"{POLICY_TAKEOVER}{self.tracker.target}")
 
     def command(self) -> np.ndarray | None:
         """The motor commands (n,) of the leg's pilot this step, or None when the vehicle's
