@@ -31,6 +31,35 @@ def _body(ind) -> dict:
             "genome": ind["genome"], "parent": ind.get("parent"), "mutation": ind.get("mutation")}
 
 
+def _stack(run: dict) -> dict:
+    """The run's numeric stack; a run started before runs kept it gets this environment's, so marked
+    (right when the summary is made in the run's own environment, as the lab notes' are)."""
+    if run.get("stack"):
+        return {"stack": run["stack"], "stack_source": "run"}
+    from hexsitl.optimal.stack import solver_stack
+
+    return {"stack": solver_stack(), "stack_source": "summarising environment"}
+
+
+def verdict(fresh: dict) -> dict:
+    """The PPO verdict's retrainings (gates per fresh seed of the final best, the baseline and generation
+    0's best) with the one-sided Mann-Whitney p-values of the final best against each (hexsitl.reports)."""
+    import statistics
+
+    from hexsitl.reports.stats import mann_whitney
+
+    groups = {name: list(fresh.get(name, {}).get("fitness") or []) for name in ("best", "baseline", "initial_best")}
+    out: dict = {name: {"gates": g, "median": statistics.median(g) if g else None, "best": max(g) if g else None}
+                 for name, g in groups.items()}
+    for other in ("baseline", "initial_best"):
+        if groups["best"] and groups[other]:
+            test = mann_whitney(groups["best"], groups[other], "greater")
+            out[f"p_best_greater_than_{other}"] = round(test.p, 6)
+            test = mann_whitney(groups["best"], groups[other], "less")
+            out[f"p_best_less_than_{other}"] = round(test.p, 6)
+    return out
+
+
 def summarise(run: dict, what: str) -> dict:
     import hexsitl
 
@@ -45,6 +74,7 @@ def summarise(run: dict, what: str) -> dict:
     unsolved = [{"id": i["id"], "generation": i["generation"], "reason": (i.get("optimal") or {}).get("reason")
                  or i.get("reason")} for i in inds.values() if not (i.get("optimal") or {}).get("converged")]
     return {"what": what, "date": datetime.date.today().isoformat(), "hexsitl": hexsitl.__version__,
+            **_stack(run), "verdict": verdict(run.get("fresh") or {}),
             "config": run["config"], "baseline": run.get("baseline"), "baseline_fitness": run.get("baseline_fitness"),
             "generations": gens, "best": _body(inds[run["best_individual"]]), "initial_best": _body(first),
             "unsolved": unsolved,
@@ -76,6 +106,10 @@ def main() -> None:
     for g in summary["generations"]:
         print(f"{g['generation']} | {g['best_fitness']:g} | {g['mean_fitness']:.2f} | {g['best_total_time']}")
     print(f"unsolved {len(summary['unsolved'])} of {len(summary['fitness_all'])}")
+    v = summary["verdict"]
+    for name in ("best", "initial_best", "baseline"):
+        print(f"verdict {name}: gates {v[name]['gates']} median {v[name]['median']} best {v[name]['best']}")
+    print({k: p for k, p in v.items() if k.startswith("p_")})
 
 
 if __name__ == "__main__":

@@ -265,7 +265,6 @@ def test_sitl_flight_agrees_with_the_vehicles_flight_log(demo):
 
 def test_cli_printer_output(demo):
     result, out, _, text = demo
-    s = result.sitl
     assert f"ONNX controller -> {out / 'best.onnx'}" in text and f"FMU -> {out / 'best.fmu'}" in text
     assert f"(the {TINY.sitl_mission_s:g} s evaluation flight: {result.final.gates}), " \
            f"{result.sitl_race.mission_gates} gates from the Mission command; landed True, disarmed True" in text

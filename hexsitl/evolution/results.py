@@ -77,7 +77,8 @@ def _find(individuals, population, store) -> dict:
 def summarise(run_dir, timings: bool = False) -> dict:
     """The state of a run as JSON-ready data (works while the run is going on).
 
-    Keys: status, config, progress, generations, individuals, best_individual, best_fitness,
+    Keys: status, config, stack (the numeric stack the run started on), progress, generations,
+    individuals, best_individual, best_fitness,
     best_genome, baseline, baseline_fitness, fresh (the fresh-seed re-evaluation); with
     `timings`, also timings (sessions, hosts, seconds per training).
     """
@@ -102,6 +103,7 @@ def summarise(run_dir, timings: bool = False) -> dict:
             "format": "hexsitl-run",
             "status": store.meta("status"),
             "config": cfg.to_dict(),
+            "stack": store.meta("stack"),  # CasADi's and numpy's versions at the start (None before they were kept)
             "progress": {
                 "trainings_done": len(trainings), "trainings_total": cfg.total_trainings,
                 "generations_done": max(0, len(gens) - 1), "generations_total": cfg.generations,
