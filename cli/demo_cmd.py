@@ -140,10 +140,10 @@ class _Printer:
             click.echo(f"FMU -> {shown / r.fmu}")
         elif step is Step.SITL_FLIGHT and r is not None:
             hb = r.heartbeat
-            from hexsitl.demo import policy_race  # loaded with Step in __init__
+            from hexsitl.demo import FITNESS_SECONDS, policy_race  # loaded with Step in __init__
 
             c = self.config
-            race = policy_race(r, c.sitl_mission_s)
+            race = policy_race(r, c)
             assert race is not None
             mission = c.sitl_mission_s + c.sitl_approach_s
             click.echo(f"heartbeat {dict(type=hb.type, autopilot=hb.autopilot, sysid=hb.sysid, compid=hb.compid)}; "
@@ -155,9 +155,12 @@ class _Printer:
             takeover = "no take-over heard" if after is None else \
                 f"the policy took over {after:.2f} s after the Mission command"
             click.echo(f"{takeover}; MISSION_ITEM_REACHED: {_gates(race.gates)} in {c.sitl_mission_s:g} s from its "
-                       f"take-over (the {c.sitl_mission_s:g} s evaluation flight: {self.evaluation_gates}), "
+                       f"take-over (the {FITNESS_SECONDS:g} s evaluation flight: {self.evaluation_gates}), "
                        f"{_gates(race.mission_gates)} from the Mission command; landed {r.landed}, "
                        f"disarmed {r.disarmed}")
+            if race.cut_short:
+                click.secho(f"the policy took over too late for a {c.sitl_mission_s:g} s race in the mission: "
+                            f"raise sitl_approach_s ({c.sitl_approach_s:g} s)", fg="yellow")
         elif step is Step.OPTIMAL_SITL and r is not None:
             if r.skipped is not None:
                 click.secho(f"no optimal pilot flight: {r.skipped}", fg="yellow")

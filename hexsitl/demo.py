@@ -299,7 +299,7 @@ class RaceCount:
     start", the policy's take-over), None if not heard; gates: MISSION_ITEM_REACHED heard in
     `seconds` from it (what its fitness flight counts); mission_start: the time of the first
     leg-plan STATUSTEXT (Mission's first step); mission_gates: heard in `seconds` from that
-    (the approach to the pilot's start included).
+    (the approach to the pilot's start included); cut_short: the race did not fit in the mission.
     """
 
     start: float | None
@@ -307,13 +307,19 @@ class RaceCount:
     mission_start: float | None
     mission_gates: int | None
     seconds: float
+    cut_short: bool = False
 
 
-def race_count(flight: MissionFlight, start_text: str, mission_text: str, seconds: float) -> RaceCount:
-    """The RaceCount of `flight` from its STATUSTEXTs starting with `start_text` and `mission_text`."""
+def race_count(flight: MissionFlight, start_text: str, mission_text: str, seconds: float,
+               mission_s: float | None = None) -> RaceCount:
+    """The RaceCount of `flight` from its STATUSTEXTs starting with `start_text` and `mission_text`;
+    with the mission's length `mission_s`, cut_short says that the race started too late to fit in it
+    (its gates then count a shorter race)."""
     start, mission = flight.text_time(start_text), flight.text_time(mission_text)
+    cut = (start is not None and mission is not None and mission_s is not None
+           and start + seconds > mission + mission_s + 1e-6)
     return RaceCount(start, None if start is None else flight.gates_within(start, seconds),
-                     mission, None if mission is None else flight.gates_within(mission, seconds), seconds)
+                     mission, None if mission is None else flight.gates_within(mission, seconds), seconds, cut)
 
 
 @dataclass(frozen=True)
@@ -579,9 +585,10 @@ def _sitl_flight(run: _Run) -> MissionFlight | None:
                        timeout_s=c.sitl_timeout_s, log=None if c.sitl_log is None else run.out / c.sitl_log)
 
 
-def policy_race(flight: MissionFlight | None, seconds: float) -> RaceCount | None:
+def policy_race(flight: MissionFlight | None, config: DemoConfig) -> RaceCount | None:
     """The learned policy's RaceCount: from its take-over STATUSTEXT and from the Mission command."""
-    return None if flight is None else race_count(flight, POLICY_TAKEOVER, PLAN, seconds)
+    return None if flight is None else race_count(flight, POLICY_TAKEOVER, PLAN, config.sitl_mission_s,
+                                                  config.sitl_mission_s + config.sitl_approach_s)
 
 
 def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
@@ -589,7 +596,7 @@ def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
     if not (c.sitl and c.optimal):
         return None
     optimum: OptimumResult | None = run.result(Step.OPTIMUM)
-    policy = policy_race(run.result(Step.SITL_FLIGHT), c.sitl_mission_s)
+    policy = policy_race(run.result(Step.SITL_FLIGHT), c)
     fitness = None if optimum is None or optimum.fitness is None else optimum.gates_within(c.sitl_mission_s)
     policy_gates = None if policy is None else policy.gates
     if optimum is None or optimum.fitness is None:
@@ -602,7 +609,7 @@ def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
                              pilot="optimal")
     except SitlError as exc:  # e.g. its preflight failed: arming refused (the vehicle says why)
         return OptimalSitlResult(None, None, None, c.sitl_mission_s, fitness, policy_gates, skipped=str(exc))
-    race = race_count(flight, RACE_START, MISSION_START, c.sitl_mission_s)
+    race = race_count(flight, RACE_START, MISSION_START, c.sitl_mission_s, c.sitl_mission_s + c.optimal_approach_s)
     return OptimalSitlResult(flight, race.start, race.gates, c.sitl_mission_s, fitness, policy_gates,
                              mission_start=race.mission_start, mission_gates=race.mission_gates)
 
@@ -648,7 +655,7 @@ def run_steps(config: DemoConfig, out, observer: DemoObserver | None = None) -> 
                       sitl=r[Step.SITL_FLIGHT],  # type: ignore[arg-type]
                       sitl_log=Path(config.sitl_log) if config.sitl and config.sitl_log is not None else None,
                       optimum=r[Step.OPTIMUM], optimal_sitl=r[Step.OPTIMAL_SITL],  # type: ignore[arg-type]
-                      sitl_race=policy_race(r[Step.SITL_FLIGHT], config.sitl_mission_s))  # type: ignore[arg-type]
+                      sitl_race=policy_race(r[Step.SITL_FLIGHT], config))  # type: ignore[arg-type]
 
 
 def run_demo(config: DemoConfig, out_dir, *, force: bool = False, observer: DemoObserver | None = None) -> DemoResult:

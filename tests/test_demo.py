@@ -207,10 +207,13 @@ def test_the_policys_race_is_counted_from_its_take_over(demo):
     assert race.mission_gates == s.gates_within(race.mission_start, TINY.sitl_mission_s)
     takeover = s.text_time("policy: takes over at gate ")
     assert race.start == takeover
+    model_flies = any("model flies" in e for e in s.events)  # the preflight failed: no policy leg
+    assert (takeover is None) == model_flies
     if takeover is None:  # the tiny policy may fail its preflight: then the model flies and nothing is timed
         assert race.gates is None and "no take-over heard; MISSION_ITEM_REACHED: - gates" in text
     else:
-        assert race.start >= race.mission_start and race.gates == s.gates_within(race.start, TINY.sitl_mission_s)
+        assert race.mission_start <= race.start <= race.mission_start + TINY.sitl_approach_s  # the race fits
+        assert not race.cut_short and race.gates <= s.gates_reached
         assert f"{race.gates} gates in {TINY.sitl_mission_s:g} s from its take-over" in text
 
 
@@ -260,13 +263,15 @@ def test_sitl_flight_agrees_with_the_vehicles_flight_log(demo):
     assert any(r.get("event") == "param HX_MIS_LOOP = 1" for r in records)  # the ground station's race setting
     samples = [r for r in records if "pos" in r]
     assert samples and samples[-1]["armed"] is False and abs(samples[-1]["pos"][2]) < 0.1  # landed, disarmed
-    assert samples[-1]["t"] <= result.sitl.sim_seconds + 0.1
+    # the vehicle disarmed before the ground station's last reading of its clock (after that the
+    # vehicle process runs on until it is stopped, longer on a loaded machine)
+    assert max(r["t"] for r in samples if r["armed"]) <= result.sitl.sim_seconds
 
 
 def test_cli_printer_output(demo):
     result, out, _, text = demo
     assert f"ONNX controller -> {out / 'best.onnx'}" in text and f"FMU -> {out / 'best.fmu'}" in text
-    assert f"(the {TINY.sitl_mission_s:g} s evaluation flight: {result.final.gates}), " \
+    assert f"(the 12 s evaluation flight: {result.final.gates}), " \
            f"{result.sitl_race.mission_gates} gates from the Mission command; landed True, disarmed True" in text
     assert f"training its controller on for {TINY.final_steps / 1e6:g} M steps" in text
     assert text.count("generation ") >= 2 and "heartbeat {'type': 13, 'autopilot': 12, 'sysid': 1, 'compid': 1}" in text

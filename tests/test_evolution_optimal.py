@@ -168,6 +168,35 @@ def test_a_search_resumed_on_another_numeric_stack_is_refused(tmp_path, referenc
     drive(other, ExecutionConfig(backend="inline"))
 
 
+def test_the_stack_check_allows_only_a_finished_search():
+    """_check_solver_stack's rule on a store stand-in: refused while any generation of the search is
+    left (the last one included), allowed once generation G is recorded (only the verdict left)."""
+    from hexsitl.errors import RunStoreError
+    from hexsitl.evolution.runner import _check_solver_stack
+    from hexsitl.optimal.stack import solver_stack
+
+    class Store:
+        run_dir, config = Path("run"), CONFIG
+
+        def __init__(self, stack, generations):
+            self.stack, self.n = stack, generations
+
+        def meta(self, key):
+            assert key == "stack"
+            return self.stack
+
+        def generations(self):
+            return [object()] * self.n
+
+    other = {"casadi": "3.0.0", "numpy": "1.0"}
+    for done in range(CONFIG.generations + 1):  # generations 0 .. G-1 recorded: the search goes on
+        with pytest.raises(RunStoreError, match="started on casadi 3.0.0"):
+            _check_solver_stack(Store(other, done))
+    _check_solver_stack(Store(other, CONFIG.generations + 1))  # 0 .. G recorded: finished
+    _check_solver_stack(Store(solver_stack(), 0))  # the same stack
+    _check_solver_stack(Store(None, 0))  # a run from before stacks were kept
+
+
 def _task(tmp_path, genome, key="ind/00000") -> IndividualTask:
     out = tmp_path / key
     out.mkdir(parents=True)

@@ -61,6 +61,11 @@ def test_a_result_names_its_stack():
     from hexsitl.optimal.stack import solver_stack
 
     assert solver_stack() == {"casadi": casadi.__version__, "numpy": np.__version__}
+    from hexsitl.optimal import OptimalConfig as Config
+    from hexsitl.optimal import solve_optimal
+
+    r = solve_optimal(Airframe.load("hexacopter"), load_track("circle"), "paper", Config(grid=False))
+    assert r.to_dict()["stack"] == solver_stack()  # optimal.json names the stack
 
 
 def test_records_round_trip_and_misses(root):

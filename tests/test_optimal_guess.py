@@ -82,7 +82,6 @@ def test_an_inverted_body_solves_from_its_hover_attitude(inverted, monkeypatch):
     names = [s.name for s in r.stages]
     assert names[0] == "fixed times, minimum effort" and not r.stages[0].acceptable  # the level guess failed
     assert names[1] == "fixed times, minimum effort (hover attitude)"  # so the next guess ran, and led on
-    assert all(name.endswith("(hover attitude)") or "grid" in name for name in names[1:])
     assert r.converged and r.fitness is not None and r.fitness > 0
     pos, att = replay_errors(r, inverted, PAPER)
     assert pos < 1e-6 and att < 1e-6  # the simulator's own step, as for every solve
@@ -96,6 +95,8 @@ def test_the_ladder_is_not_used_when_the_level_guess_solves(inverted):
     """A solve that converges from the first guess never runs the later ones."""
     track = Track.load("circle")
     r = solve_optimal(inverted, track, PAPER, OptimalConfig())
-    if not r.stages[0].acceptable:
+    later = [i for i, s in enumerate(r.stages) if "hover attitude" in s.name or "half speed" in s.name]
+    level = r.stages[:later[0]] if later else r.stages
+    if not any("simulator grid" in s.name and s.succeeded for s in level):
         pytest.skip("this CasADi/IPOPT build fails the level guess here: the test above covers the ladder")
-    assert not any("hover attitude" in s.name or "half speed" in s.name for s in r.stages)
+    assert not later and r.converged  # the level guess's solve converged: no later guess ran

@@ -16,6 +16,7 @@ pytest.importorskip("pymavlink")
 
 from hexsitl.env.fitness import fitness_start  # noqa: E402
 from hexsitl.models.control import PositionController  # noqa: E402
+from hexsitl.models.lqr import quat_mul, yaw_quat  # noqa: E402
 from hexsitl.simulator import Simulator  # noqa: E402
 from hexsitl.sitl.events import GateReached, StatusText  # noqa: E402
 from hexsitl.sitl.geo import Home  # noqa: E402
@@ -144,10 +145,21 @@ def test_preflight_starts_where_the_mission_hands_over():
     assert np.allclose(v.ctrl.hover_state(x0[0:3], float(v.ctrl.body_yaw(x0[None])[0])), x0)  # a hover
     rest = fitness_start(body, track, cfg)
     assert float(v.ctrl.body_yaw(x0[None])[0]) == pytest.approx(float(v.ctrl.body_yaw(rest[None])[0]))
+    # hovering still at the hand-over point itself, but turned 1.5 rad away from the start's yaw: the
+    # approach must turn the body before the policy takes over (its position is already right)
+    ground = v.state.copy()
+    ground[0:2] = x0[0:2]
+    ground[6:10] = quat_mul(yaw_quat(1.5), ground[6:10])
+    v.set_state(ground)
+    assert abs(v.relative_yaw() - 1.5) < 1e-9
     assert v.arm() is CommandResult.ACCEPTED and v.preflight.ok
+    assert v.takeoff(-float(x0[2])) is CommandResult.ACCEPTED
+    _, _, settled = fly(v, 20, lambda v: v.mode is FlightMode.HOLD and np.linalg.norm(v.state[3:6]) < 0.01)
+    assert settled and np.linalg.norm(v.state[0:3] - x0[0:3]) < ENTRY_SETTLED and abs(v.relative_yaw() - 1.5) < 0.01
     assert v.start_mission() is CommandResult.ACCEPTED
     _, texts, handed = fly(v, 20, lambda v: v.phase is Phase.POLICY)
     assert handed and "policy: takes over at gate 0" in texts
+    assert not any(t.startswith("not settled") for t in texts)
     assert np.linalg.norm(v.state[0:3] - x0[0:3]) <= ENTRY_SETTLED + 1e-9
     assert np.linalg.norm(v.state[3:6]) < ENTRY_SETTLED
     assert abs(v.relative_yaw() - float(v.ctrl.body_yaw(x0[None])[0])) < ENTRY_YAW

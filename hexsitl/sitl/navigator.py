@@ -100,6 +100,7 @@ class Navigator:
         self.optimal: OptimalPilot | None = None
         self.optimal_check: PreflightResult | None = None
         self.optimal_step = 0
+        self._policy_yaw: float | None = None  # the policy's start yaw (entry_yaw), solved on first need
         self.reset()
 
     def reset(self) -> None:
@@ -189,8 +190,9 @@ class Navigator:
         if self.flying is Pilot.OPTIMAL and self.optimal is not None:
             return float(v.ctrl.body_yaw(self.optimal.start[None])[0])
         if self.flying is Pilot.POLICY and self.tracker.target == 0 and self.is_own_track():
-            own = self.pilot_track()
-            return start_yaw(v.ctrl, v.sim.airframes[0], v.config, own)
+            if self._policy_yaw is None:  # one hover solve per vehicle (its body and track are fixed)
+                self._policy_yaw = start_yaw(v.ctrl, v.sim.airframes[0], v.config, self.pilot_track())
+            return self._policy_yaw
         return None
 
     def set_mission(self, mission) -> None:
@@ -396,7 +398,9 @@ class Navigator:
             v.commander.hold()
         elif gate is not None:
             self.start_leg(from_policy=v.phase in (Phase.POLICY, Phase.OPTIMAL))
-        if v.phase is Phase.APPROACH and v.arrived() and (self._settled() or self._impatient()):
-            if not self._settled():
-                v.say(Severity.WARNING, f"not settled after {ENTRY_PATIENCE:g} s: handing over anyway")
-            self._hand_over()
+        if v.phase is Phase.APPROACH and v.arrived():
+            ready = self._settled() and self._facing_start()
+            if ready or self._impatient():
+                if not ready:
+                    v.say(Severity.WARNING, f"not settled after {ENTRY_PATIENCE:g} s: handing over anyway")
+                self._hand_over()
