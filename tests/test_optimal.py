@@ -81,6 +81,32 @@ def test_deterministic_and_the_nlp_is_built_once(paper_circle, hexacopter, circl
     assert again.stages[0].iterations == paper_circle.stages[0].iterations
 
 
+def test_a_large_nlp_is_solved_without_expanding_its_graph(paper_circle, hexacopter, circle, monkeypatch):
+    """Past EXPAND_MAX_VARS the free-time NLP keeps its mapped interval function (MX) instead of one
+    expanded SX graph (the memory realistic slalom ran out of); it solves the same problem."""
+    import hexsitl.optimal.problem as problem
+    import hexsitl.optimal.solve as solve
+
+    built = []
+
+    def recorded(*args):
+        built.append(problem.free_time_problem(*args))
+        return built[-1]
+
+    problem.free_time_problem.cache_clear()
+    monkeypatch.setattr(problem, "EXPAND_MAX_VARS", 0)
+    monkeypatch.setattr(solve, "free_time_problem", recorded)
+    try:
+        r = solve_optimal(hexacopter, circle, PAPER)
+    finally:
+        problem.free_time_problem.cache_clear()  # no unexpanded NLP left for later tests
+    assert built and not any(p.expanded for p in built)
+    assert r.converged and abs(r.fitness - paper_circle.fitness) <= 2  # IPOPT's path differs a little
+    assert r.total_time == pytest.approx(paper_circle.total_time, rel=0.03)
+    pos, att = replay_errors(r, hexacopter, PAPER)
+    assert pos < 1e-6 and att < 1e-6
+
+
 def test_warm_start_from_a_parent(paper_circle, hexacopter, circle):
     genome = hexacopter.genome.copy()
     genome[0, 0] *= 1.1  # a one-gene mutant: arm 0 10 % longer

@@ -37,7 +37,7 @@ from hexsitl.optimal.stack import solver_stack
 
 #: bumped whenever hexsitl/optimal changes what a solve returns (its formulation, stages, the
 #: tracker's gains): every entry written before is then another key, never read again
-SOLVER_VERSION = 2
+SOLVER_VERSION = 3
 #: the fields of a fitness record (besides its labels)
 RECORD_FIELDS = ("converged", "fitness", "total_time", "reason")
 

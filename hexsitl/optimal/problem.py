@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from functools import cache
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -29,10 +29,18 @@ from hexsitl.optimal.plan import Plan, fitness_env
 from hexsitl.optimal.scaling import INTERVAL, state_bounds, state_scale
 from hexsitl.optimal.step import interval_step
 
+#: the largest free-time NLP (decision variables) whose expression graph is expanded to one SX graph
+#: (CasADi's `expand`: the fastest evaluation). Larger ones keep the interval step's SX function
+#: mapped over the intervals (an MX graph): expanding realistic slalom's 20 000-24 000 variables held
+#: 5.6 GB after 55 CPU-s of a build that took 221 s for the hexacopter, and with two such NLPs in one
+#: process the kernel killed it at 23.9 GB. Every paper-physics track (at most 13 918, slalom) and
+#: realistic circle, figure8 and shuttlerun (at most 3 235) stay expanded, so their solves are as before.
+EXPAND_MAX_VARS = 16_000
 
-def ipopt_options(config: OptimalConfig) -> dict:
+
+def ipopt_options(config: OptimalConfig, expand: bool = True) -> dict:
     """IPOPT settings: quiet, bounded in iterations and CPU time, deterministic (one thread, MUMPS)."""
-    return {"expand": True, "print_time": False, "error_on_fail": False,
+    return {"expand": bool(expand), "print_time": False, "error_on_fail": False,
             "ipopt": {"print_level": 0, "sb": "yes", "max_iter": int(config.max_iter),
                       "max_cpu_time": float(config.max_cpu_s), "tol": float(config.tol),
                       "mu_strategy": "adaptive", "bound_relax_factor": 0.0,
@@ -127,7 +135,8 @@ class FreeTimeProblem:
         effort = ca.sumsqr(V - ca.repmat(v_ref, 1, nm.M)) / max(nm.M, 1)
         f = w_time * time_cost + w_effort * effort
         nlp = {"x": w, "p": par, "f": f, "g": ca.vertcat(*g)}
-        self.solver = ca.nlpsol("hexsitl_optimal_free", "ipopt", nlp, ipopt_options(config))
+        self.expanded = nm.size <= EXPAND_MAX_VARS
+        self.solver = ca.nlpsol("hexsitl_optimal_free", "ipopt", nlp, ipopt_options(config, self.expanded))
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._lo, self._hi = self._track_bounds(config.gate_margin)
         self.build_seconds = time.perf_counter() - start
@@ -176,7 +185,12 @@ class FreeTimeProblem:
         return Xs * self.xs[:, None], V, Hs * INTERVAL
 
 
-@cache
+#: free-time NLPs kept per process (one per track, physics, rotor count, plan, intervals, config): an
+#: evolution run or a benchmark over one kind of body uses one; a sweep over many drops the oldest
+PROBLEM_CACHE = 8
+
+
+@lru_cache(maxsize=PROBLEM_CACHE)
 def free_time_problem(track, physics: PhysicsConfig, n_rotors: int, omega_max: float, plan: Plan,
                       intervals: tuple[int, ...], config: OptimalConfig) -> FreeTimeProblem:
     """The cached FreeTimeProblem (tracks and configs are frozen, so they key the cache)."""
