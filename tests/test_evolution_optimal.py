@@ -129,9 +129,11 @@ def test_ray_gives_the_inline_result_with_the_parents_flight_shipped(tmp_path, r
 
 def test_kill_9_then_resume_equals_an_uninterrupted_run(tmp_path, reference):
     run = tmp_path / "run"
-    proc = _cli_process(["evolve", *CLI, "--workers", "2", "--quiet", "--out", run])
+    # the verdict's stand-in trainings take 0.5 s each here, so the run cannot finish before the kill
+    # (on an idle machine generation 1's warm-started solves take well under 0.3 s)
+    proc = _cli_process(["evolve", *CLI, "--workers", "2", "--quiet", "--out", run], HEXSITL_STANDIN_SLEEP="0.5")
     _wait_for_trainings(run, 3, proc, timeout=120)  # generation 0 and the baseline recorded
-    time.sleep(0.3)  # into generation 1's (warm-started) solves
+    time.sleep(0.3)  # into generation 1's (warm-started) solves or the verdict
     proc.kill()
     proc.wait(timeout=10)
     assert 3 <= len(_recorded(run)) < TRAININGS
