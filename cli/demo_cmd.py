@@ -150,10 +150,12 @@ class _Printer:
                        f"takeoff to {r.takeoff_altitude:.2f} m; the model-based controller brings it to rest at the "
                        f"track's start, then the policy races; the mission runs {mission:g} s of simulated time, "
                        f"the approach included")
-            after = race.start - (race.mission_start if race.mission_start is not None else race.start) \
-                if race.start is not None else None
-            takeover = "no take-over heard" if after is None else \
-                f"the policy took over {after:.2f} s after the Mission command"
+            if race.start is None:
+                takeover = "no take-over heard"
+            elif race.delay is None:
+                takeover = f"the policy took over at {race.start:.2f} s"
+            else:
+                takeover = f"the policy took over {race.delay:.2f} s after the Mission command"
             click.echo(f"{takeover}; MISSION_ITEM_REACHED: {_gates(race.gates)} in {c.sitl_mission_s:g} s from its "
                        f"take-over (the {FITNESS_SECONDS:g} s evaluation flight: {self.evaluation_gates}), "
                        f"{_gates(race.mission_gates)} from the Mission command; landed {r.landed}, "

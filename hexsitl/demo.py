@@ -309,6 +309,11 @@ class RaceCount:
     seconds: float
     cut_short: bool = False
 
+    @property
+    def delay(self) -> float | None:
+        """s from the Mission command to the race start (the approach), None unless both were heard."""
+        return None if self.start is None or self.mission_start is None else self.start - self.mission_start
+
 
 def race_count(flight: MissionFlight, start_text: str, mission_text: str, seconds: float,
                mission_s: float | None = None) -> RaceCount:
