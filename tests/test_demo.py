@@ -50,7 +50,7 @@ pytestmark = [
 
 TINY_PPO = {"n_envs": 32, "n_steps": 64, "batch_size": 512, "n_epochs": 1}
 TINY = DemoConfig(mu=1, lambda_=1, generations=1, steps=2048, inherit_steps=2048, fresh_seeds=1,
-                  train_options=TINY_PPO, workers=1, final_steps=2048, sitl_mission_s=3.0,
+                  train_options=TINY_PPO, workers=1, final_steps=2048, sitl_mission_s=12.0,
                   sitl_log="sitl-flight.jsonl")
 
 
