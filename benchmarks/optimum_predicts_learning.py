@@ -12,6 +12,7 @@ paper's fitness evaluated every --eval-every steps, keep-best (hexsitl.bench.lea
 learning grid's cells); a finished training is appended to --results at once, and a rerun skips
 what is there, so a killed run resumes (the training in progress starts again). The trainings go
 seed by seed over all bodies, so a run stopped early has every body at the same number of seeds.
+`--shard K/N` runs queue K of N over what is left (one process per core, same --results file).
 
 --report solves (or reads from hexsitl's cache of optima) each body's optimal fitness on the track
 and prints, per body, the median and best PPO gates over its seeds at --steps, then Spearman's rho
@@ -58,6 +59,8 @@ def train_all(args) -> None:
                           steps=args.steps, eval_every=args.eval_every))
              for s in args.seeds.split(",") for label, path in files]
     todo = [(label, c) for label, c in cells if c.key not in done]
+    k, n = (int(v) for v in args.shard.split("/"))
+    todo = todo[k::n]  # queue k of n side by side (the results file takes appends from several processes)
     print(f"{len(todo)} trainings to run ({len(cells) - len(todo)} in {args.results})", flush=True)
     for i, (label, cell) in enumerate(todo, 1):
         t0 = time.time()
@@ -139,6 +142,8 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--results", default="benchmarks/results/optimum_predicts_learning.json")
     ap.add_argument("--runs", default="runs/optimum-predicts-learning")
+    ap.add_argument("--shard", default="0/1", help="K/N: run every N-th training left, from the K-th (N queues "
+                    "side by side, e.g. 0/2 and 1/2 on two cores)")
     ap.add_argument("--report", action="store_true")
     ap.add_argument("--png", default=None)
     ap.add_argument("--json", action="store_true", help="with --report: print the rows as JSON too")

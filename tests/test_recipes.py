@@ -8,6 +8,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -192,6 +193,23 @@ def test_a_grid_cell_records_keep_best_gates_per_budget(tmp_path):
     assert worst_over_median([30, 40, 50]) == 0.75 and worst_over_median([0, 0]) is None
     text = table([rec], (2048, 4096))
     assert "| paper+batch_size=256" in text and "worst (worst/median)" in text
+
+
+def test_grid_queues_side_by_side_append_to_one_results_file_without_losing_a_record(tmp_path):
+    """Two grid queues (processes) append to one results file at once: every record survives."""
+    results, go = tmp_path / "grid.json", tmp_path / "go"
+    code = ("import os, sys, time; from hexsitl.bench.learning_cells import append_result\n"
+            "open(sys.argv[1] + '.' + sys.argv[2] + '.ready', 'w').close()\n"
+            "while not os.path.exists(sys.argv[3]): time.sleep(0.001)\n"
+            "for i in range(150): append_result(sys.argv[1], {'key': sys.argv[2] + str(i), 'gates': i})\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(results), tag, str(go)]) for tag in ("a", "b")]
+    while len(list(tmp_path.glob("*.ready"))) < 2 and all(p.poll() is None for p in procs):
+        time.sleep(0.01)
+    go.touch()  # both imported: they append at the same time
+    assert [p.wait(timeout=300) for p in procs] == [0, 0]
+    keys = sorted(r["key"] for r in json.loads(results.read_text())["cells"])
+    assert keys == sorted(f"{t}{i}" for t in "ab" for i in range(150))
+    assert not list(tmp_path.glob("*.tmp"))
 
 
 def test_cell_keys_follow_the_settings_not_the_recipes_name():

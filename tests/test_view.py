@@ -407,7 +407,7 @@ def test_live_view_shows_the_newest_state():
         assert view.redraws < 500  # one redraw per period, not one per update
 
 
-def _live_masks(url: str, out) -> dict:
+def live_masks(url: str, out) -> dict:
     """colour_masks of a screenshot of the live page, taken again (up to 4 tries, longer budgets)
     while it shows no scene yet: a live page draws once the server's websocket has pushed it, which
     Chromium's virtual time does not wait for (a poll for the first frame, not a timing check)."""
@@ -432,7 +432,7 @@ def test_browser_live_view_draws_and_follows(tmp_path):
             _feed(view, ks)
             _, p, _ = _circle_state(ks[-1])
             _wait_for(lambda p=p: np.allclose(view._body.position, p) and not view._trail_dirty, "caught up")
-            m = _live_masks(view.url, tmp_path / f"{name}.png")
+            m = live_masks(view.url, tmp_path / f"{name}.png")
             assert m["gate"].sum() > 2000 and m["trail"].sum() > 100
             ys, xs = np.nonzero(m["cw"] | m["ccw"])
             assert m["cw"].sum() > 15 and m["ccw"].sum() > 15, "no rotors drawn"

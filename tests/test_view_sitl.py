@@ -28,7 +28,7 @@ from hexsitl.view.sitl_feed import LiveFeed, mission_gates
 sys.path.insert(0, str(Path(__file__).parent / "fixtures"))
 sys.path.insert(0, str(Path(__file__).parent))
 from sitl_gcs import HOLD, MISSION, POLICY, Gcs, run_sitl  # noqa: E402
-from test_view import CHROMIUM, browser, colour_masks, screenshot  # noqa: E402
+from test_view import CHROMIUM, browser, live_masks  # noqa: E402
 
 
 def _vehicle(physics: str):
@@ -92,21 +92,20 @@ def test_sitl_view_follows_a_mission_flown_by_a_ground_station(tmp_path):
             assert gcs.command(400, 1) == 0  # arm
             assert gcs.command(22, 0, 0, 0, float("nan"), 0, 0, 2.0) == 0  # NAV_TAKEOFF to 2 m
             assert gcs.wait_mode(HOLD, armed=True, timeout=30) is not None
-            first = screenshot(url, tmp_path / "first.png", budget_ms=4000)
+            first = live_masks(url, tmp_path / "first.png")
             assert gcs.set_mode(MISSION) == 0  # the uploaded-at-start mission: the policy's own track
             assert gcs.wait_mode(MISSION, armed=True, timeout=10) is not None
             assert gcs.wait_mode(HOLD, armed=True, timeout=120) is not None  # flown once, then held at its end
-            second = screenshot(url, tmp_path / "second.png", budget_ms=4000)
+            second = live_masks(url, tmp_path / "second.png")
         finally:
             gcs.close()
     centres = []
-    for img in (first, second):
-        m = colour_masks(img)
+    for m in (first, second):
         assert m["gate"].sum() > 1000, "no mission gates drawn"
         assert m["cw"].sum() > 10 and m["ccw"].sum() > 10, "no rotors drawn"
         ys, xs = np.nonzero(m["cw"] | m["ccw"])
         centres.append(np.array([np.median(xs), np.median(ys)]))
-    assert colour_masks(second)["trail"].sum() > 100, "no trail drawn"
+    assert second["trail"].sum() > 100, "no trail drawn"
     assert np.linalg.norm(centres[1] - centres[0]) > 20, "the live body did not follow the vehicle"
 
 

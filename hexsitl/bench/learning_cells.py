@@ -131,13 +131,22 @@ def load_results(path) -> list[dict]:
 
 
 def append_result(path, record: dict) -> None:
-    """Add (or replace, by key) a record in the results file, written whole each time."""
+    """Add (or replace, by key) a record in the results file, written whole each time.
+
+    Safe for several processes appending to one file (two queues of a grid side by side): the
+    read-modify-write holds an exclusive lock on `<path>.lock`, and the new text is written to a
+    per-process temporary file that replaces the old one atomically."""
+    import fcntl
+    import os
+
     path = Path(path)
-    cells = [c for c in load_results(path) if c["key"] != record["key"]] + [record]
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"cells": cells}, indent=1) + "\n")
-    tmp.replace(path)
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        cells = [c for c in load_results(path) if c["key"] != record["key"]] + [record]
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"cells": cells}, indent=1) + "\n")
+        tmp.replace(path)
 
 
 def table(records, budgets=BUDGETS, optima: dict | None = None) -> str:
