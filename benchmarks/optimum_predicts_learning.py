@@ -60,8 +60,12 @@ def train_all(args) -> None:
              for s in args.seeds.split(",") for label, path in files]
     todo = [(label, c) for label, c in cells if c.key not in done]
     k, n = (int(v) for v in args.shard.split("/"))
+    if not 0 <= k < n:
+        raise SystemExit(f"--shard {args.shard}: K must be in 0..N-1")
+    left = len(todo)
     todo = todo[k::n]  # queue k of n side by side (the results file takes appends from several processes)
-    print(f"{len(todo)} trainings to run ({len(cells) - len(todo)} in {args.results})", flush=True)
+    print(f"{len(todo)} trainings to run in this queue ({left} left, {len(cells) - left} in {args.results})",
+          flush=True)
     for i, (label, cell) in enumerate(todo, 1):
         t0 = time.time()
         out = Path(args.runs) / f"{cell.label}-{cell.physics}-{cell.track}" / label / f"seed{cell.seed}"
