@@ -6,7 +6,9 @@
     python benchmarks/study_learning.py --storage sqlite:///runs/study/learning.db --study race-4M --summary
 
 A trial draws PPO's settings, the start distribution, the episode length, the discount, the
-network size and the shaping (`suggest`) on top of the --base recipe, then trains one cell per
+network size and the shaping (`suggest`, `--space full`) or only the few fields the
+measurements point to (`--space focus`: noise, update count, gate bonus, rest starts, hover bias,
+training box; a new study first runs the measured leads, LEADS) on top of the --base recipe, then trains one cell per
 track x body x seed (hexsitl.bench.learning_cells: keep-best, the paper's fitness flight from
 the track's start at rest evaluated every --eval-every steps). Its value is the WORST cell's
 gates at --steps as a fraction of that track's target (circle 54, figure8 45, slalom 40,
@@ -67,6 +69,48 @@ def suggest(trial, rollout: int) -> dict:
     }
 
 
+#: the focused space (`--space focus`): the few fields the measurements point to (docs/lab/learning-runs.md),
+#: each over the values measured so far and their middles; every other field is the --base recipe's
+FOCUS = {
+    "log_std_init": [-1.0, -0.5, 0.0],  # race -1 learns slalom/shuttlerun, paper's 0 learns circle/figure8 faster
+    "n_epochs": [5, 10],  # with minibatches 8 / 4: paper's 10 gradient steps per rollout up to race's 40
+    "minibatches": [4, 8],
+    "gate_bonus": [0.0, 1.0, 3.0],  # 3 lifted both failed figure8 seeds of the paper recipe
+    "rest_start": [0.0, 0.25, 0.5],
+    "hover_bias": [False, True],
+    "bounds": ["fitness", "paper"],  # the training box: the fitness flight's own (race) or paper's margins
+}
+
+#: the leads the focused study starts with (enqueued in this order before the sampler draws): race itself,
+#: race with paper's noise, with paper's update count, with both, and each with the gate bonus of 3
+LEADS = [
+    {"log_std_init": -1.0, "n_epochs": 10, "minibatches": 8, "gate_bonus": 0.0, "rest_start": 0.25,
+     "hover_bias": True, "bounds": "fitness"},
+    {"log_std_init": 0.0, "n_epochs": 10, "minibatches": 8, "gate_bonus": 0.0, "rest_start": 0.25,
+     "hover_bias": True, "bounds": "fitness"},
+    {"log_std_init": -1.0, "n_epochs": 5, "minibatches": 4, "gate_bonus": 3.0, "rest_start": 0.25,
+     "hover_bias": True, "bounds": "fitness"},
+    {"log_std_init": -0.5, "n_epochs": 10, "minibatches": 8, "gate_bonus": 3.0, "rest_start": 0.25,
+     "hover_bias": True, "bounds": "fitness"},
+    {"log_std_init": 0.0, "n_epochs": 5, "minibatches": 4, "gate_bonus": 3.0, "rest_start": 0.25,
+     "hover_bias": True, "bounds": "fitness"},
+]
+
+BOUNDS = {"fitness": [0.0, 0.0, 0.0], "paper": [2.0, 2.0, 4.5]}
+
+
+def suggest_focus(trial, rollout: int) -> dict:
+    """TrainConfig overrides of the focused space (FOCUS) drawn for `trial`."""
+    draw = {k: trial.suggest_categorical(k, v) for k, v in FOCUS.items()}
+    out = {k: draw[k] for k in ("log_std_init", "n_epochs", "gate_bonus", "rest_start", "hover_bias")}
+    out["batch_size"] = max(2, rollout // draw["minibatches"])
+    out["bounds_margin"] = BOUNDS[draw["bounds"]]
+    return out
+
+
+SPACES = {"full": suggest, "focus": suggest_focus}
+
+
 def objective_cells(args) -> list[tuple[str, str, int]]:
     """(track, body, seed) of every cell of a trial, in order (tracks first to last)."""
     return [(track, body, int(seed)) for track in args.tracks.split(",") for body in args.bodies.split(",")
@@ -82,7 +126,7 @@ def make_objective(args, fixed: dict):
 
         recipe = RECIPES[args.base]
         rollout = fixed.get("n_envs", recipe["n_envs"]) * fixed.get("n_steps", recipe["n_steps"])
-        overrides = {**suggest(trial, rollout), **fixed}
+        overrides = {**SPACES[args.space](trial, rollout), **fixed}
         TrainConfig(recipe=args.base, steps=args.steps, **overrides)  # refuse a bad draw before training
         trial.set_user_attr("overrides", overrides)
         worst, cells = math.inf, []
@@ -145,6 +189,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=4_000_000, help="env-step budget of every cell")
     ap.add_argument("--eval-every", type=int, default=1_000_000)
     ap.add_argument("--trials", type=int, default=1, help="trials to add in this run")
+    ap.add_argument("--space", default="full", choices=sorted(SPACES),
+                    help="full: every setting (suggest); focus: the fields the measurements point to, its leads "
+                         "(LEADS) enqueued first in a new study")
     ap.add_argument("--fix", action="append", default=[], help="override every trial takes: field=JSON value")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--runs", default="runs/study", help="where the trained folders go")
@@ -177,6 +224,9 @@ def main(argv=None) -> int:
     for kv in args.fix:
         k, v = kv.split("=", 1)
         fixed[k] = json.loads(v)
+    if args.space == "focus" and not study.trials:
+        for lead in LEADS:
+            study.enqueue_trial(lead)
     study.set_user_attr("setup", {k: v for k, v in vars(args).items() if k not in ("trials", "summary", "plot")})
     study.optimize(make_objective(args, fixed), n_trials=args.trials)
     summary(study, None)

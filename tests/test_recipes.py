@@ -241,3 +241,26 @@ def test_study_objective_runs_and_resumes_from_its_database(tmp_path):
         assert t.user_attrs["overrides"]["n_envs"] == 16
     assert study.trials[0].params != study.trials[1].params  # the resumed run drew a new trial
     assert math.isfinite(study.best_value)
+
+
+def test_the_focused_study_starts_with_the_measured_leads(tmp_path):
+    pytest.importorskip("optuna")
+    sys.path.insert(0, str(BENCHMARKS))
+    from study_learning import LEADS
+
+    db = f"sqlite:///{tmp_path}/f.db"
+    args = [sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", db, "--study", "focus",
+            "--space", "focus", "--tracks", "shuttlerun", "--seeds", "0", "--steps", "1024", "--eval-every", "1024",
+            "--runs", str(tmp_path / "runs"), "--fix=n_envs=16", "--fix=n_steps=64"]
+    for _ in range(2):
+        res = subprocess.run(args, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+    import optuna
+
+    study = optuna.load_study(study_name="focus", storage=db)
+    done = [t for t in study.trials if t.state.name == "COMPLETE"]
+    assert [t.params for t in done] == LEADS[:2]  # enqueued once, run in order
+    assert sum(t.state.name == "WAITING" for t in study.trials) == len(LEADS) - 2
+    first = done[0].user_attrs["overrides"]
+    assert first["batch_size"] == 16 * 64 // LEADS[0]["minibatches"] and first["bounds_margin"] == [0.0, 0.0, 0.0]
+    assert first["log_std_init"] == LEADS[0]["log_std_init"] and first["gate_bonus"] == LEADS[0]["gate_bonus"]
