@@ -12,7 +12,8 @@ paper's fitness evaluated every --eval-every steps, keep-best (hexsitl.bench.lea
 learning grid's cells); a finished training is appended to --results at once, and a rerun skips
 what is there, so a killed run resumes (the training in progress starts again). The trainings go
 seed by seed over all bodies, so a run stopped early has every body at the same number of seeds.
-`--shard K/N` runs queue K of N over what is left (one process per core, same --results file).
+`--shard K/N` runs queue K of N: every N-th training from the K-th, a fixed split, so queues
+started or restarted at different times never share one (one process per core, same --results).
 
 --report solves (or reads from hexsitl's cache of optima) each body's optimal fitness on the track
 and prints, per body, the median and best PPO gates over its seeds at --steps, then Spearman's rho
@@ -50,6 +51,17 @@ def body_files(n: int, seed: int = 0) -> list[tuple[str, str]]:
     return out
 
 
+def shard(text: str) -> tuple[int, int]:
+    """(K, N) of a `--shard K/N` (queue K of N, 0 <= K < N); SystemExit with the reason otherwise."""
+    try:
+        k, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise SystemExit(f"--shard {text!r}: expected K/N, e.g. 0/2") from None
+    if not 0 <= k < n:
+        raise SystemExit(f"--shard {text}: K must be in 0..N-1")
+    return k, n
+
+
 def train_all(args) -> None:
     from hexsitl.bench.learning_cells import Cell, append_result, load_results, run_cell
 
@@ -58,12 +70,11 @@ def train_all(args) -> None:
     cells = [(label, Cell(recipe=args.recipe, track=args.track, seed=int(s), body=path, physics=args.physics,
                           steps=args.steps, eval_every=args.eval_every))
              for s in args.seeds.split(",") for label, path in files]
-    todo = [(label, c) for label, c in cells if c.key not in done]
-    k, n = (int(v) for v in args.shard.split("/"))
-    if not 0 <= k < n:
-        raise SystemExit(f"--shard {args.shard}: K must be in 0..N-1")
-    left = len(todo)
-    todo = todo[k::n]  # queue k of n side by side (the results file takes appends from several processes)
+    k, n = shard(args.shard)
+    left = sum(c.key not in done for _, c in cells)
+    # queue k of n takes every n-th of ALL the trainings (a fixed split, whatever is done already), so
+    # queues started or restarted at different times never share a training
+    todo = [(label, c) for label, c in cells[k::n] if c.key not in done]
     print(f"{len(todo)} trainings to run in this queue ({left} left, {len(cells) - left} in {args.results})",
           flush=True)
     for i, (label, cell) in enumerate(todo, 1):

@@ -82,18 +82,18 @@ FOCUS = {
 }
 
 #: the leads the focused study starts with (enqueued in this order before the sampler draws): race itself,
-#: race with paper's noise, with paper's update count, with both, and each with the gate bonus of 3
+#: race with the paper's noise (log std 0), with the paper's update count (5 epochs of 4 minibatches), with
+#: both (the paper's PPO on race's starts, box and hover bias), race with the gate bonus of 3, and the last
+#: with the gate bonus of 3
+_RACE = {"log_std_init": -1.0, "n_epochs": 10, "minibatches": 8, "gate_bonus": 0.0, "rest_start": 0.25,
+         "hover_bias": True, "bounds": "fitness"}
 LEADS = [
-    {"log_std_init": -1.0, "n_epochs": 10, "minibatches": 8, "gate_bonus": 0.0, "rest_start": 0.25,
-     "hover_bias": True, "bounds": "fitness"},
-    {"log_std_init": 0.0, "n_epochs": 10, "minibatches": 8, "gate_bonus": 0.0, "rest_start": 0.25,
-     "hover_bias": True, "bounds": "fitness"},
-    {"log_std_init": -1.0, "n_epochs": 5, "minibatches": 4, "gate_bonus": 3.0, "rest_start": 0.25,
-     "hover_bias": True, "bounds": "fitness"},
-    {"log_std_init": -0.5, "n_epochs": 10, "minibatches": 8, "gate_bonus": 3.0, "rest_start": 0.25,
-     "hover_bias": True, "bounds": "fitness"},
-    {"log_std_init": 0.0, "n_epochs": 5, "minibatches": 4, "gate_bonus": 3.0, "rest_start": 0.25,
-     "hover_bias": True, "bounds": "fitness"},
+    _RACE,
+    {**_RACE, "log_std_init": 0.0},
+    {**_RACE, "n_epochs": 5, "minibatches": 4},
+    {**_RACE, "log_std_init": 0.0, "n_epochs": 5, "minibatches": 4},
+    {**_RACE, "gate_bonus": 3.0},
+    {**_RACE, "log_std_init": 0.0, "n_epochs": 5, "minibatches": 4, "gate_bonus": 3.0},
 ]
 
 BOUNDS = {"fitness": [0.0, 0.0, 0.0], "paper": [2.0, 2.0, 4.5]}

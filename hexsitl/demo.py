@@ -338,8 +338,9 @@ class OptimalSitlResult:
     (its leg plan: said in the step it took the Mission command, in the air; after the takeoff
     when Mission starts on the ground); mission_gates: MISSION_ITEM_REACHED heard in
     `seconds` from that (the approach to the trajectory's start included: none where the
-    trajectory starts at the takeoff point); optimum: the gates of the optimal flight in the
-    same `seconds` (the optimal fitness for 12 s);
+    trajectory starts at the takeoff point); cut_short: the race started too late to fit in the
+    mission (its gates are then a count over less than `seconds`, RaceCount.cut_short); optimum:
+    the gates of the optimal flight in the same `seconds` (the optimal fitness for 12 s);
     policy_gates: the learned policy's SITL gates in `seconds` from its take-over (its RaceCount's
     gates); skipped: why there is no flight (no optimum, or the vehicle refused it), else None.
     """
@@ -353,6 +354,7 @@ class OptimalSitlResult:
     skipped: str | None = None
     mission_start: float | None = None
     mission_gates: int | None = None
+    cut_short: bool = False
 
 
 @dataclass(frozen=True)
@@ -616,7 +618,8 @@ def _optimal_sitl(run: _Run) -> OptimalSitlResult | None:
         return OptimalSitlResult(None, None, None, c.sitl_mission_s, fitness, policy_gates, skipped=str(exc))
     race = race_count(flight, RACE_START, MISSION_START, c.sitl_mission_s, c.sitl_mission_s + c.optimal_approach_s)
     return OptimalSitlResult(flight, race.start, race.gates, c.sitl_mission_s, fitness, policy_gates,
-                             mission_start=race.mission_start, mission_gates=race.mission_gates)
+                             mission_start=race.mission_start, mission_gates=race.mission_gates,
+                             cut_short=race.cut_short)
 
 
 #: each step's function, in Step order

@@ -191,12 +191,18 @@ def test_sitl_flight_agrees_with_its_log(demo):
     s = result.sitl
     assert s is not None and s.exit_code == 0 and "handler errors 0" in s.sitl_summary
     assert s.track == TINY.track and s.landed and s.disarmed and s.takeoff_altitude == pytest.approx(2.0, abs=0.2)
-    n_gates = 4  # the circle's gates; the mission loops
-    assert s.gates_reached == len(s.gate_seqs) and s.gate_seqs == tuple(i % n_gates for i in range(s.gates_reached))
+    n_gates = _track_gates()  # the mission loops over the track's gates
+    assert s.gates_reached == len(s.gate_seqs)
     reached = [e for e in s.events if e.startswith("gate reached: item ")]
     assert [int(e.split()[3]) for e in reached] == list(s.gate_seqs)
     mission = TINY.sitl_mission_s + TINY.sitl_approach_s  # the approach to the track start, then the race
-    assert f"mission time of {mission:g} s over: {s.gates_reached} of {TINY.sitl_gate_cap} gates" in s.events
+    over = [e for e in s.events if e.startswith(f"mission time of {mission:g} s over: ")]
+    assert len(over) == 1 and over[0].endswith(f" of {TINY.sitl_gate_cap} gates")
+    counted = int(over[0].split("over: ")[1].split()[0])  # the vehicle's own count (its STATUSTEXT)
+    # the seqs heard are the mission's items in order from item 0; a datagram the ground station lost
+    # (UDP beside a busy test run) shows as a seq skipping ahead, and the vehicle's count includes it
+    assert _implied(s.gate_seqs, n_gates, first=0) == counted
+    assert counted - s.gates_reached <= max(1, counted // 10)
 
 
 def test_the_policys_race_is_counted_from_its_take_over(demo):
@@ -234,12 +240,34 @@ def test_the_optimum_is_the_best_bodys_and_above_its_policy(demo):
     assert f"optimal fitness {o.fitness} gates in 12 s" in text
 
 
-def _flown(flight, start: float, seconds: float, n_gates: int = 4) -> int:
+def _track_gates() -> int:
+    from hexsitl.tracks import Track
+
+    return len(Track.load(TINY.track).gates)
+
+
+def _implied(seqs, n_gates: int, first: int | None = None) -> int:
+    """Gates passed according to MISSION_ITEM_REACHED seqs heard in order on a looping mission of
+    n_gates items: a seq that skips ahead counts the gates whose messages were lost, a repeated seq
+    counts once; `first`: the item the flight began at (None: the first seq heard)."""
+    if not seqs:
+        return 0
+    start = seqs[0] if first is None else first
+    return 1 + (seqs[0] - start) % n_gates + sum((b - a) % n_gates for a, b in zip(seqs, seqs[1:]))
+
+
+def _flown(flight, start: float, seconds: float) -> int:
     """Gates the vehicle passed in (start, start + seconds], from the MISSION_ITEM_REACHED seqs heard
-    there: a seq that skips ahead on the looping mission counts the gates whose messages the ground
-    station lost (UDP, with the vehicle stepping as fast as it can beside a busy test run)."""
-    seqs = [q for q, t in zip(flight.gate_seqs, flight.gate_times) if start < t <= start + seconds]
-    return len(seqs) + sum((b - a - 1) % n_gates for a, b in zip(seqs, seqs[1:]))
+    there, those the ground station lost included (`_implied`)."""
+    return _implied([q for q, t in zip(flight.gate_seqs, flight.gate_times) if start < t <= start + seconds],
+                    _track_gates())
+
+
+def test_counting_gates_from_the_seqs_heard():
+    assert _implied([], 4) == 0 and _implied([2], 4) == 1 and _implied([2], 4, first=0) == 3
+    assert _implied([0, 1, 2, 3, 0, 1], 4, first=0) == 6
+    assert _implied([0, 1, 3, 0], 4, first=0) == 5  # item 2's message lost
+    assert _implied([0, 1, 1, 2], 4, first=0) == 3  # a repeated message is one gate, not a lap
 
 
 def test_optimal_pilot_races_over_mavlink(demo):
@@ -249,7 +277,7 @@ def test_optimal_pilot_races_over_mavlink(demo):
     f = r.flight
     assert f.exit_code == 0 and "handler errors 0" in f.sitl_summary and f.landed and f.disarmed
     assert any(t.startswith("vehicle: pilot optimal: all legs optimal") for t in f.events)
-    assert r.race_start == f.text_time("optimal: race start") and r.race_start is not None
+    assert r.race_start == f.text_time("optimal: race start") and r.race_start is not None and not r.cut_short
     assert r.seconds == TINY.sitl_mission_s and r.optimum == o.gates_within(TINY.sitl_mission_s)
     assert r.gates == f.gates_within(r.race_start, TINY.sitl_mission_s)
     assert _flown(f, r.race_start, TINY.sitl_mission_s) >= 0.9 * r.optimum

@@ -302,3 +302,25 @@ def test_a_body_the_solver_refuses_scores_zero_in_a_run_and_its_child_solves_col
         assert child["reason"].startswith("HoverError") and rows[1].fitness == 0.0
     s = summarise(run)
     assert s["individuals"][0]["optimal"]["reason"] == refused["optimal"]["reason"]
+
+
+def test_an_outcome_solved_on_another_stack_is_refused_before_it_is_recorded():
+    """A Ray worker with another CasADi build: its solve would mix two solvers in one search."""
+    from types import SimpleNamespace
+
+    from hexsitl.errors import RunStoreError
+    from hexsitl.evolution.runner import _check_outcome_stack
+    from hexsitl.optimal.stack import solver_stack
+
+    class Store:
+        def meta(self, key):
+            assert key == "stack"
+            return {"casadi": solver_stack()["casadi"], "numpy": solver_stack()["numpy"]}  # an older run's keys
+
+    def outcome(stack):
+        return SimpleNamespace(extra={"optimal": {"fitness": 50, "stack": stack}})
+
+    _check_outcome_stack(Store(), "ind/00001", outcome(solver_stack()))
+    _check_outcome_stack(Store(), "ind/00001", SimpleNamespace(extra={}))  # a PPO training: no solve
+    with pytest.raises(RunStoreError, match="ind/00001 was solved on"):
+        _check_outcome_stack(Store(), "ind/00001", outcome({**solver_stack(), "casadi": "3.0.0"}))

@@ -55,17 +55,28 @@ def test_the_key_names_every_input_of_a_solve(monkeypatch):
     assert cache.body_key(body, track, "paper") != base  # another CasADi build is another optimum
 
 
-def test_a_result_names_its_stack():
+def test_a_result_names_the_stack_it_was_solved_on(monkeypatch):
+    import platform
+
     import casadi
 
-    from hexsitl.optimal.stack import solver_stack
+    from hexsitl.optimal import stack as st
 
-    assert solver_stack() == {"casadi": casadi.__version__, "numpy": np.__version__}
+    here = st.solver_stack()
+    assert here == {"casadi": casadi.__version__, "casadi_revision": casadi.CasadiMeta.git_revision(),
+                    "numpy": np.__version__, "machine": platform.machine()}
+    here["casadi"] = "changed by a caller"
+    assert st.solver_stack()["casadi"] == casadi.__version__  # a copy each call, not the cached dict
     from hexsitl.optimal import OptimalConfig as Config
     from hexsitl.optimal import solve_optimal
 
-    r = solve_optimal(Airframe.load("hexacopter"), load_track("circle"), "paper", Config(grid=False))
-    assert r.to_dict()["stack"] == solver_stack()  # optimal.json names the stack
+    r = solve_optimal(Airframe.load("hexacopter"), load_track("circle"), "paper", Config(grid=False, laps=1))
+    assert r.stack == st.solver_stack()
+    monkeypatch.setattr(st, "_stack", lambda: (("casadi", "0.0.1"),))
+    assert r.to_dict()["stack"]["casadi"] == casadi.__version__  # optimal.json: the stack of the solve, not of now
+    # a record from before a key was kept compares on the keys it has; one from before stacks matches
+    assert st.same_stack({"casadi": casadi.__version__, "numpy": np.__version__}, r.stack)
+    assert not st.same_stack({"casadi": "3.0.0"}, r.stack) and st.same_stack(None, r.stack)
 
 
 def test_records_round_trip_and_misses(root):
@@ -116,3 +127,21 @@ def test_the_default_folder_is_the_user_cache(monkeypatch):
 
     monkeypatch.delenv("HEXSITL_CACHE_DIR", raising=False)
     assert cache.cache_root() == cache.Path(platformdirs.user_cache_dir("hexsitl")) / "optimal"
+
+
+def test_a_solve_stopped_by_the_cpu_limit_is_never_cached(root):
+    """Where IPOPT stops at max_cpu_time depends on the machine's speed and load, not on the stack."""
+    from hexsitl.optimal.result import CPU_LIMIT, OptimalResult, Stage
+
+    def result(status):
+        stages = (Stage("minimum time", status, 3000, 300.0, 300.0),
+                  Stage("minimum time (bound halved)", "Solve_Succeeded", 40, 5.0, 5.0))
+        return OptimalResult(body="b", track="circle", physics="paper", laps=1, steady=True, converged=True,
+                             status="Solve_Succeeded", reason=None, stages=stages, build_seconds=0.0,
+                             solve_seconds=305.0, total_time=1.5, fitness=80)
+
+    limited, clean = result(CPU_LIMIT), result("Maximum_Iterations_Exceeded")
+    assert limited.cpu_limited and not clean.cpu_limited and limited.to_dict()["cpu_limited"] is True
+    assert cache.store_record("k1", cache.record_of(limited), body="b") is None and cache.load_record("k1") is None
+    assert cache.store_record("k2", cache.record_of(clean), body="b") is not None
+    assert cache.load_record("k2")["fitness"] == 80

@@ -70,11 +70,14 @@ def _summary(result: OptimalResult) -> dict:
             "fitness": result.fitness, "total_time": result.total_time, "lap_times": list(result.lap_times),
             "steady_lap_time": result.steady_lap_time, "peak_speed": result.peak_speed,
             "peak_tilt_deg": d["peak_tilt_deg"], "stages": [[s.name, s.status, s.iterations] for s in result.stages],
-            "stack": d["stack"]}
+            "cpu_limited": result.cpu_limited, "stack": d["stack"]}
 
 
 def _failure(reason: str, status: str) -> dict:
-    return {"converged": False, "status": status, "reason": reason, "fitness": None, "total_time": None}
+    from hexsitl.optimal.stack import solver_stack
+
+    return {"converged": False, "status": status, "reason": reason, "fitness": None, "total_time": None,
+            "stack": solver_stack()}
 
 
 def solve_body(airframe: Airframe, track: Track, physics: str,

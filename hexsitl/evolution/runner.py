@@ -103,15 +103,30 @@ def _check_solver_stack(store: RunStore) -> None:
     recorded = store.meta("stack")
     if not store.config.optimal or recorded is None:
         return
-    from hexsitl.optimal.stack import solver_stack
+    from hexsitl.optimal.stack import same_stack, solver_stack
 
     here = solver_stack()
-    if recorded == here or len(store.generations()) > store.config.generations:
+    if same_stack(recorded, here) or len(store.generations()) > store.config.generations:
         return
     raise RunStoreError(f"{store.run_dir}: its optimal-fitness search started on casadi {recorded.get('casadi')}, "
                         f"numpy {recorded.get('numpy')}; this environment has casadi {here['casadi']}, numpy "
                         f"{here['numpy']}, whose solves differ: resume it where those versions are installed "
                         "(pip install casadi==...), or start a new run")
+
+
+def _check_outcome_stack(store: RunStore, key: str, outcome) -> None:
+    """RunStoreError, before it is recorded, for an optimal-fitness outcome solved on another numeric stack
+    than the run's (a Ray worker with another CasADi build): one search must not mix two solvers."""
+    solved = ((getattr(outcome, "extra", None) or {}).get("optimal") or {}).get("stack")
+    recorded = store.meta("stack")
+    if solved is None or recorded is None:
+        return
+    from hexsitl.optimal.stack import same_stack
+
+    if not same_stack(recorded, solved):
+        raise RunStoreError(f"{key} was solved on {solved}, but the run records {recorded}: every worker of an "
+                            "optimal-fitness search needs the same CasADi and numpy (docs/evolution.md); nothing "
+                            "of this solve was recorded, and --resume goes on once the workers match")
 
 
 def start_run(run_dir, config: EvolutionConfig) -> RunStore:
@@ -243,6 +258,7 @@ class _Loop:
         if not todo:
             return
         for task, finished in self.backend.run(todo):
+            _check_outcome_stack(self.store, task.key, finished)
             self.store.add_training(task, finished,
                                     Path(task.out_dir).relative_to(self.run_dir.resolve()).as_posix())
             self.done += 1
@@ -328,7 +344,8 @@ class _Loop:
                 columns.append(group)
             else:
                 untrained.extend(group)
-        # replicate by replicate: a verdict stopped part-way has the same K for every body so far
+        # replicate by replicate: a verdict stopped part-way has every body within one replicate of the
+        # others (exactly the same K with one worker)
         tasks = [column[r] for r in range(k) for column in columns]
         self.train(tasks, untrained)
 

@@ -80,7 +80,7 @@ def body_key(airframe, track, physics, settings: OptimalConfig | dict = OptimalC
 def record_of(result) -> dict:
     """The fitness record (RECORD_FIELDS) of an OptimalResult."""
     return {"converged": bool(result.converged), "fitness": result.fitness, "total_time": result.total_time,
-            "reason": result.reason}
+            "reason": result.reason, "cpu_limited": result.cpu_limited}
 
 
 # ---- reading and writing ---------------------------------------------------------------------------
@@ -114,7 +114,11 @@ def load_record(key: str) -> dict | None:
 
 def store_record(key: str, record: dict, **labels) -> Path | None:
     """Write `record` (RECORD_FIELDS; a non-finite total_time is stored as None) and `labels` (body,
-    track, physics: for a person reading the folder) under `key`; None when it cannot be written."""
+    track, physics: for a person reading the folder) under `key`; None when it cannot be written, or when
+    a stage of the solve stopped at IPOPT's CPU-time limit (`cpu_limited`): where such a solve ends
+    depends on the machine's speed and load, so it is not the body's optimum on this stack."""
+    if record.get("cpu_limited"):
+        return None
     rec = {k: record.get(k) for k in RECORD_FIELDS}
     t = rec["total_time"]
     rec["total_time"] = None if t is None or not math.isfinite(float(t)) else float(t)

@@ -32,8 +32,8 @@ from hexsitl.optimal.step import interval_step
 #: the largest free-time NLP (decision variables) whose expression graph is expanded to one SX graph
 #: (CasADi's `expand`: the fastest evaluation). Larger ones keep the interval step's SX function
 #: mapped over the intervals (an MX graph): expanding realistic slalom's 20 000-24 000 variables held
-#: 5.6 GB after 55 CPU-s of a build that took 221 s for the hexacopter, and with two such NLPs in one
-#: process the kernel killed it at 23.9 GB. Every paper-physics track (at most 13 918, slalom) and
+#: several GB within a minute of the build (docs/optimal.md has the measurements), and with two such
+#: NLPs in one process the kernel killed it at 23.9 GB. Every paper-physics track (at most 13 918, slalom) and
 #: realistic circle, figure8 and shuttlerun (at most 3 235) stay expanded, so their solves are as before.
 EXPAND_MAX_VARS = 16_000
 

@@ -10,6 +10,9 @@ import numpy as np
 from hexsitl.models.dynamics import Physics
 from hexsitl.optimal.stack import solver_stack
 
+#: IPOPT's status of a solve stopped at its CPU-time limit
+CPU_LIMIT = "Maximum_CpuTime_Exceeded"
+
 
 @dataclass(frozen=True, eq=False)
 class Stage:
@@ -66,6 +69,7 @@ class OptimalResult:
             repeated), by the env's rule; None when not converged.
         peak_speed (m/s), peak_acceleration (m/s^2, kinematic), peak_tilt (rad).
         warm: the free-time stage's solution (X, V, H, intervals) for warm-starting a relative.
+        stack: the numeric stack the solve ran on (`stack.solver_stack`, taken when the result is made).
     """
 
     body: str
@@ -94,6 +98,13 @@ class OptimalResult:
     peak_acceleration: float | None = None
     peak_tilt: float | None = None
     warm: tuple | None = field(default=None, repr=False)
+    stack: dict = field(default_factory=solver_stack)
+
+    @property
+    def cpu_limited(self) -> bool:
+        """A stage stopped at IPOPT's CPU-time limit (`OptimalConfig.max_cpu_s`): where it stopped, and so
+        everything after it, depends on the machine's speed and load, not only on the numeric stack."""
+        return any(s.status == CPU_LIMIT for s in self.stages)
 
     def flight(self) -> Flight:
         """The sampled flight of a converged result; ValueError for a result without one."""
@@ -118,7 +129,7 @@ class OptimalResult:
             "solve_cpu_seconds": r(sum(s.cpu_seconds for s in self.stages), 3),
             "dt": self.dt, "samples": None if self.t is None else int(self.t.size),
             "stages": [s.to_dict() for s in self.stages],
-            "stack": solver_stack(),
+            "cpu_limited": self.cpu_limited, "stack": dict(self.stack),
         }
 
 

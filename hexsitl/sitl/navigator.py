@@ -399,8 +399,10 @@ class Navigator:
         elif gate is not None:
             self.start_leg(from_policy=v.phase in (Phase.POLICY, Phase.OPTIMAL))
         if v.phase is Phase.APPROACH and v.arrived():
-            ready = self._settled() and self._facing_start()
+            settled = self._settled()
+            ready = settled and self._facing_start()
             if ready or self._impatient():
                 if not ready:
-                    v.say(Severity.WARNING, f"not settled after {ENTRY_PATIENCE:g} s: handing over anyway")
+                    why = "not settled" if not settled else "not facing the entry yaw"
+                    v.say(Severity.WARNING, f"{why} after {ENTRY_PATIENCE:g} s: handing over anyway")
                 self._hand_over()

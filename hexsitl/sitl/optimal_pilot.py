@@ -188,7 +188,7 @@ class OptimalPilot:
                   "optimum": np.int64(-1 if optimum is None else optimum),
                   "steady_start": np.int64(-1 if f.steady_start is None else f.steady_start),
                   "rows": np.int64(f.states.shape[0] - 1)}
-        if self.disk:
+        if self.disk and not result.cpu_limited:  # a CPU-limited solve is not this stack's optimum (cache.store_record)
             cache.store_arrays(self.key, arrays)
         return result, None, arrays
 
