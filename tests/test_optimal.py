@@ -81,6 +81,22 @@ def test_deterministic_and_the_nlp_is_built_once(paper_circle, hexacopter, circl
     assert again.stages[0].iterations == paper_circle.stages[0].iterations
 
 
+def test_mumps_working_space_moves_memory_not_the_solution(paper_circle, hexacopter, circle, monkeypatch):
+    """hexsitl's MUMPS working space (MUMPS_MEM_PERCENT) against IPOPT's default: the same flight, bit for bit."""
+    import hexsitl.optimal.problem as problem
+
+    assert problem.ipopt_options(OptimalConfig())["ipopt"]["mumps_mem_percent"] == problem.MUMPS_MEM_PERCENT
+    monkeypatch.setattr(problem, "MUMPS_MEM_PERCENT", 1000)  # IPOPT's default
+    problem.free_time_problem.cache_clear()
+    try:
+        default = solve_optimal(hexacopter, circle, PAPER)
+    finally:
+        problem.free_time_problem.cache_clear()  # the other tests' NLPs are built with hexsitl's setting
+    np.testing.assert_array_equal(default.states, paper_circle.states)
+    np.testing.assert_array_equal(default.commands, paper_circle.commands)
+    assert [s.iterations for s in default.stages] == [s.iterations for s in paper_circle.stages]
+
+
 def test_a_large_nlp_is_solved_without_expanding_its_graph(paper_circle, hexacopter, circle, monkeypatch):
     """Past EXPAND_MAX_VARS the free-time NLP keeps its mapped interval function (MX) instead of one
     expanded SX graph (the memory realistic slalom ran out of); it solves the same problem."""

@@ -38,13 +38,20 @@ from hexsitl.optimal.step import interval_step
 EXPAND_MAX_VARS = 16_000
 
 
+#: MUMPS's working space beyond its own estimate, per cent (IPOPT's default, 1000, allocates eleven
+#: times the estimate for every factorisation): 100 gives bit-identical solves with 40-100x fewer page
+#: faults and 7-18 % less CPU on slalom's NLP, no change on the smaller tracks
+#: (benchmarks/bench_ipopt_memory.py, docs/optimal.md); IPOPT enlarges it itself where it is short
+MUMPS_MEM_PERCENT = 100
+
+
 def ipopt_options(config: OptimalConfig, expand: bool = True) -> dict:
     """IPOPT settings: quiet, bounded in iterations and CPU time, deterministic (one thread, MUMPS)."""
     return {"expand": bool(expand), "print_time": False, "error_on_fail": False,
             "ipopt": {"print_level": 0, "sb": "yes", "max_iter": int(config.max_iter),
                       "max_cpu_time": float(config.max_cpu_s), "tol": float(config.tol),
                       "mu_strategy": "adaptive", "bound_relax_factor": 0.0,
-                      "linear_solver": "mumps"}}
+                      "linear_solver": "mumps", "mumps_mem_percent": MUMPS_MEM_PERCENT}}
 
 
 @dataclass(frozen=True, eq=False)
