@@ -35,6 +35,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench_optimal's bodies
 
 BODY_DIR = Path("benchmarks/results/bodies")
+#: a training "learned" the track when its fitness flight passes more gates than this (failed trainings
+#: keep 0-4 on circle: they never flew the fitness flight's start at rest; docs/lab/learning-runs.md)
+LEARNED = 10
 
 
 def body_files(n: int, seed: int = 0) -> list[tuple[str, str]]:
@@ -125,6 +128,20 @@ def report(args) -> dict:
               f"{r['median']:g} | {r['best']} | {share} |")
     print(f"\nSpearman rho = {rho:.3f}, p = {p:.3g} (two-sided), n = {len(usable)} bodies with {len(seeds)} seeds "
           f"each at {args.steps / 1e6:g} M steps, {args.track}, {args.physics} physics, recipe {args.recipe}")
+    # secondary readings (exploratory, not the test): against the best seed, and the learned trainings alone
+    extra = {}
+    if len(usable) >= 3:
+        extra["best"] = spearmanr([r["optimal_fitness"] for r in usable], [r["best"] for r in usable])
+        print(f"against the best of the seeds: rho = {extra['best'][0]:.3f}, p = {extra['best'][1]:.3g}")
+    trainings = [(r["optimal_fitness"], g) for r in usable for g in r["gates"]]
+    learned = [(o, g) for o, g in trainings if g > LEARNED]
+    if trainings:
+        print(f"trainings that learned (> {LEARNED} gates): {len(learned)} of {len(trainings)}", end="")
+        if len(learned) >= 3:
+            extra["learned"] = spearmanr([o for o, _ in learned], [g for _, g in learned])
+            print(f"; over those, optimal fitness against gates: rho = {extra['learned'][0]:.3f}, "
+                  f"p = {extra['learned'][1]:.3g}", end="")
+        print()
     if args.png and usable:
         import matplotlib
 
@@ -142,7 +159,8 @@ def report(args) -> dict:
                      "black: hexacopter, orange: mutants, blue: random bodies", fontsize=9)
         fig.tight_layout()
         fig.savefig(args.png, dpi=120)
-    return {"rows": rows, "rho": rho, "p": p}
+    return {"rows": rows, "rho": rho, "p": p,
+            **{f"{k}_rho_p": [float(v[0]), float(v[1])] for k, v in extra.items()}}
 
 
 def main(argv=None):
