@@ -91,12 +91,9 @@ def test_an_inverted_body_solves_from_its_hover_attitude(inverted, monkeypatch):
     assert again.fitness == r.fitness and again.total_time == r.total_time
 
 
-def test_the_ladder_is_not_used_when_the_level_guess_solves(inverted):
-    """A solve that converges from the first guess never runs the later ones."""
-    track = Track.load("circle")
-    r = solve_optimal(inverted, track, PAPER, OptimalConfig())
-    later = [i for i, s in enumerate(r.stages) if "hover attitude" in s.name or "half speed" in s.name]
-    level = r.stages[:later[0]] if later else r.stages
-    if not any("simulator grid" in s.name and s.succeeded for s in level):
-        pytest.skip("this CasADi/IPOPT build fails the level guess here: the test above covers the ladder")
-    assert not later and r.converged  # the level guess's solve converged: no later guess ran
+def test_the_ladder_is_not_used_when_the_level_guess_solves():
+    """A solve that converges from the first guess never runs the later ones (the hexacopter on
+    circle: its level guess converges on every CasADi build measured, docs/optimal.md)."""
+    r = solve_optimal(Airframe.load("hexacopter"), Track.load("circle"), PAPER, OptimalConfig())
+    assert r.converged and r.stages[0].name.startswith("fixed times")
+    assert not [s.name for s in r.stages if "hover attitude" in s.name or "half speed" in s.name]
