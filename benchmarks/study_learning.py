@@ -15,7 +15,10 @@ gates at --steps as a fraction of that track's target (circle 54, figure8 45, sl
 shuttlerun 10): 1.0 means every seed of every track met its target. After each cell the
 running worst is reported, so optuna's median pruner stops a trial whose worst is already below
 the median of earlier trials at the same cell (put the hard tracks first). Every cell's gates
-are stored with the trial (user attribute "cells").
+are stored with the trial (user attribute "cells"), and with --results every cell's whole record
+goes to a results file like grid_learning.py's. A cell whose very training (same settings, seed,
+budget and evaluations, under whatever recipe name) is already in --results or a --reuse file is
+taken from there instead of trained again (marked * in --summary).
 
 The study lives in the --storage database (SQLite: resumable, and readable with optuna's own
 tools, e.g. `optuna trials --storage ... --study-name ...` or optuna-dashboard). Rerunning the
@@ -33,7 +36,16 @@ import os
 import sys
 from pathlib import Path
 
-from hexsitl.bench.learning_cells import TARGETS, Cell, freeze, gates_at, run_cell
+from hexsitl.bench.learning_cells import (
+    TARGETS,
+    Cell,
+    append_result,
+    find_record,
+    freeze,
+    gates_at,
+    load_results,
+    run_cell,
+)
 from hexsitl.learning.recipes import RECIPES
 
 
@@ -133,10 +145,17 @@ def make_objective(args, fixed: dict):
         for i, (track, body, seed) in enumerate(objective_cells(args)):
             cell = Cell(recipe=args.base, track=track, seed=seed, body=body, physics=args.physics, steps=args.steps,
                         eval_every=args.eval_every, overrides=freeze(overrides))
-            out = Path(args.runs) / args.study / f"trial{trial.number:04d}" / f"{track}-{Path(body).stem}-seed{seed}"
-            record = run_cell(cell, out, threads=args.threads)
+            known = [r for path in ([args.results] if args.results else []) + args.reuse for r in load_results(path)]
+            record = find_record(known, cell)
+            reused = record is not None
+            if record is None:
+                out = Path(args.runs) / args.study / f"trial{trial.number:04d}" / \
+                    f"{track}-{Path(body).stem}-seed{seed}"
+                record = run_cell(cell, out, threads=args.threads)
+                if args.results:
+                    append_result(args.results, record)
             gates = gates_at(record, args.steps) or 0
-            cells.append({"track": track, "body": body, "seed": seed, "gates": gates,
+            cells.append({"track": track, "body": body, "seed": seed, "gates": gates, "reused": reused,
                           "checkpoints": [[c["steps"], c["gates"]] for c in record["checkpoints"]],
                           "train_gates_per_12s": record["train_gates_per_12s"], "seconds": record["seconds"]})
             trial.set_user_attr("cells", cells)
@@ -154,9 +173,12 @@ def summary(study, plot: str | None) -> None:
 
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     for t in study.trials:
-        cells = " ".join(f"{c['track'][:4]}{c['seed']}:{c['gates']}" for c in t.user_attrs.get("cells", []))
+        cells = " ".join(f"{c['track'][:4]}{c['seed']}:{c['gates']}{'*' if c.get('reused') else ''}"
+                         for c in t.user_attrs.get("cells", []))
         value = "" if t.value is None else f"{t.value:.3f}"
         print(f"trial {t.number:3d} {t.state.name:8s} {value:>6s}  {cells}")
+    if any(c.get("reused") for t in study.trials for c in t.user_attrs.get("cells", [])):
+        print("(*: a cell measured before, taken from a results file)")
     if not done:
         print("no completed trial yet")
         return
@@ -193,6 +215,12 @@ def main(argv=None) -> int:
                     help="full: every setting (suggest); focus: the fields the measurements point to, its leads "
                          "(LEADS) enqueued first in a new study")
     ap.add_argument("--fix", action="append", default=[], help="override every trial takes: field=JSON value")
+    ap.add_argument("--results", default=None,
+                    help="results file (JSON, as grid_learning.py's) every trained cell is appended to, and taken "
+                         "from when a later trial asks for the same training")
+    ap.add_argument("--reuse", action="append", default=[],
+                    help="results file whose cells stand in for a trial's cell of the same training (same settings, "
+                         "seed, budget and evaluations, whatever their recipe's name), instead of training it again")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--runs", default="runs/study", help="where the trained folders go")
     ap.add_argument("--summary", action="store_true", help="print the study and exit")

@@ -16,7 +16,17 @@ import pytest
 from click.testing import CliRunner
 from env_backends import BACKENDS
 
-from hexsitl.bench.learning_cells import Cell, gates_at, run_cell, score, settings_digest, table, worst_over_median
+from hexsitl.bench.learning_cells import (
+    Cell,
+    find_record,
+    freeze,
+    gates_at,
+    run_cell,
+    score,
+    settings_digest,
+    table,
+    worst_over_median,
+)
 from hexsitl.cli.main import cli
 from hexsitl.env.config import EnvConfig, StartConfig
 from hexsitl.env.extras import Extras, ExtrasCore, wrap
@@ -220,6 +230,44 @@ def test_cell_keys_follow_the_settings_not_the_recipes_name():
     a, b = Cell("race", "slalom", 0), Cell("paper", "slalom", 0, overrides=tuple(sorted(
         (k, v) for k, v in RECIPES["race"].settings.items() if v != RECIPES["paper"][k])))
     assert a.key.split("settings=")[1] == b.key.split("settings=")[1] and a.key != b.key
+
+
+def test_a_record_stands_for_the_same_training_whatever_its_overrides_spell():
+    """find_record: the race recipe spelled as paper + overrides, with ints for floats, finds race's
+    record; another seed, budget, track or setting does not."""
+    spelled = {k: (int(v) if isinstance(v, float) and v.is_integer() else list(v) if isinstance(v, tuple) else v)
+               for k, v in RECIPES["race"].settings.items() if v != RECIPES["paper"][k]}
+    record = {"key": Cell("paper", "slalom", 0, steps=4096, overrides=freeze(spelled)).key,
+              "settings": json.loads(json.dumps({k: v for k, v in TrainConfig(recipe="race").to_dict().items()
+                                                 if k not in RUN_FIELDS}))}
+    assert find_record([record], Cell("race", "slalom", 0, steps=4096)) is record
+    for other in (Cell("race", "slalom", 1, steps=4096), Cell("race", "slalom", 0, steps=8192),
+                  Cell("race", "circle", 0, steps=4096), Cell("race", "slalom", 0, steps=4096, eval_every=2048),
+                  Cell("race", "slalom", 0, steps=4096, overrides=(("gamma", 0.99),))):
+        assert find_record([record], other) is None, other
+
+
+def test_the_study_takes_a_measured_cell_instead_of_training_it_again(tmp_path):
+    """A study writes its cells to --results; another study given that file as --reuse runs the same
+    lead from it (no training folder, the same gates, marked reused), and its summary says so."""
+    pytest.importorskip("optuna")
+    db, results = f"sqlite:///{tmp_path}/f.db", tmp_path / "cells.json"
+    base = [sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", db, "--space", "focus",
+            "--tracks", "shuttlerun", "--seeds", "0", "--steps", "1024", "--eval-every", "1024",
+            "--fix=n_envs=16", "--fix=n_steps=64"]
+    first = subprocess.run(base + ["--study", "one", "--runs", str(tmp_path / "r1"), "--results", str(results)],
+                           capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr[-2000:]
+    second = subprocess.run(base + ["--study", "two", "--runs", str(tmp_path / "r2"), "--reuse", str(results)],
+                            capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr[-2000:]
+    import optuna
+
+    (a,), (b,) = (optuna.load_study(study_name=n, storage=db).trials[0].user_attrs["cells"] for n in ("one", "two"))
+    assert not a["reused"] and b["reused"] and a["gates"] == b["gates"] and a["checkpoints"] == b["checkpoints"]
+    assert len(json.loads(results.read_text())["cells"]) == 1
+    assert (tmp_path / "r1").is_dir() and not (tmp_path / "r2").exists()
+    assert f"shut0:{b['gates']}*" in second.stdout and "taken from a results file" in second.stdout
 
 
 def test_study_objective_runs_and_resumes_from_its_database(tmp_path):

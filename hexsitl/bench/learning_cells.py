@@ -130,6 +130,15 @@ def load_results(path) -> list[dict]:
     return json.loads(path.read_text())["cells"] if path.is_file() else []
 
 
+def find_record(records, cell: Cell) -> dict | None:
+    """The record of a training the same as `cell`'s, or None: the same body, track, physics,
+    seed, budget and evaluations, and settings equal in value (3 and 3.0 alike), whatever recipe
+    name and overrides spelled them."""
+    where = cell.key.split("|")[1:-1]  # physics, track, body, seed, steps, every
+    settings = json.loads(json.dumps({k: v for k, v in cell.config().to_dict().items() if k not in RUN_FIELDS}))
+    return next((r for r in records if r["key"].split("|")[-7:-1] == where and r.get("settings") == settings), None)
+
+
 def append_result(path, record: dict) -> None:
     """Add (or replace, by key) a record in the results file, written whole each time.
 
@@ -184,5 +193,6 @@ def table(records, budgets=BUDGETS, optima: dict | None = None) -> str:
     return head + "\n".join(rows)
 
 
-__all__ = ["BUDGETS", "Cell", "TARGETS", "TRACKS", "append_result", "freeze", "gates_at", "load_results",
+__all__ = ["BUDGETS", "Cell", "TARGETS", "TRACKS", "append_result", "find_record", "freeze", "gates_at",
+           "load_results",
            "run_cell", "score", "table", "training_rate", "worst_over_median"]
