@@ -22,9 +22,12 @@ taken from there instead of trained again (marked * in --summary).
 
 The study lives in the --storage database (SQLite: resumable, and readable with optuna's own
 tools, e.g. `optuna trials --storage ... --study-name ...` or optuna-dashboard). Rerunning the
-command adds --trials more trials; a trial killed mid-way stays RUNNING in the database and is
-not resumed (mark it with `--fail-stale`). --summary prints the trials, the best one and the
-parameter importances (with --plot FILE, a bar chart of them).
+command adds --trials more trials. A worker beats a heartbeat into the database; the trial of a
+worker killed mid-way is failed by the next worker and enqueued again with its parameters (at most
+MAX_RETRY times), and with --results the cells it had finished are not trained again. Trials of
+workers that ran without a heartbeat (before it was added) are requeued with `--fail-stale`.
+--summary prints the trials, the best one and the parameter importances (with --plot FILE, a bar
+chart of them).
 """
 
 from __future__ import annotations
@@ -92,6 +95,9 @@ FOCUS = {
     "hover_bias": [False, True],
     "bounds": ["fitness", "paper"],  # the training box: the fitness flight's own (race) or paper's margins
 }
+
+#: how often a trial killed mid-way is enqueued again (a trial that kills its worker every time stops)
+MAX_RETRY = 2
 
 #: the leads the focused study starts with (enqueued in this order before the sampler draws): race itself,
 #: race with the paper's noise (log std 0), with the paper's update count (5 epochs of 4 minibatches), with
@@ -225,7 +231,11 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", default="runs/study", help="where the trained folders go")
     ap.add_argument("--summary", action="store_true", help="print the study and exit")
     ap.add_argument("--plot", default=None, help="with --summary: parameter importances figure (PNG)")
-    ap.add_argument("--fail-stale", action="store_true", help="mark RUNNING trials (killed runs) as FAIL first")
+    ap.add_argument("--fail-stale", action="store_true",
+                    help="mark every RUNNING trial FAIL first and enqueue it again (only while no other worker "
+                         "runs: for trials of workers without a heartbeat)")
+    ap.add_argument("--heartbeat", type=int, default=60,
+                    help="s between a worker's heartbeats; a trial silent for 5 of them is failed and retried")
     args = ap.parse_args(argv)
     try:
         import optuna
@@ -235,10 +245,16 @@ def main(argv=None) -> int:
     if args.storage.startswith("sqlite:///"):
         Path(args.storage[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
     pruner = optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
-    study = optuna.create_study(study_name=args.study, storage=args.storage, direction="maximize",
+    retry = optuna.storages.RetryFailedTrialCallback(max_retry=MAX_RETRY)
+    # a worker beats every --heartbeat s; a trial whose worker fell silent (killed) is failed by the next
+    # worker that asks for a trial and enqueued again with its parameters (its finished cells, with
+    # --results, come back from the results file)
+    storage = optuna.storages.RDBStorage(args.storage, heartbeat_interval=args.heartbeat,
+                                         grace_period=5 * args.heartbeat, failed_trial_callback=retry)
+    study = optuna.create_study(study_name=args.study, storage=storage, direction="maximize",
                                 pruner=pruner, load_if_exists=True)
     # seeded by the trials so far: reproducible, and a resumed study does not redraw its first trials
-    study = optuna.create_study(study_name=args.study, storage=args.storage, direction="maximize",
+    study = optuna.create_study(study_name=args.study, storage=storage, direction="maximize",
                                 sampler=optuna.samplers.TPESampler(seed=len(study.trials)), pruner=pruner,
                                 load_if_exists=True)
     if args.summary:
@@ -248,6 +264,7 @@ def main(argv=None) -> int:
         for t in study.trials:
             if t.state == optuna.trial.TrialState.RUNNING:
                 study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+                retry(study, study.trials[t.number])
     fixed = {}
     for kv in args.fix:
         k, v = kv.split("=", 1)

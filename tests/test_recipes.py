@@ -270,6 +270,40 @@ def test_the_study_takes_a_measured_cell_instead_of_training_it_again(tmp_path):
     assert f"shut0:{b['gates']}*" in second.stdout and "taken from a results file" in second.stdout
 
 
+def test_a_trial_killed_mid_way_is_retried_and_keeps_its_finished_cells(tmp_path):
+    """kill -9 a worker after its trial's first cell: the next worker fails the silent trial (its
+    heartbeat stopped), runs its parameters again, takes the first cell from --results and trains
+    only the second."""
+    pytest.importorskip("optuna")
+    import optuna
+
+    db, results = f"sqlite:///{tmp_path}/k.db", tmp_path / "cells.json"
+    args = [sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", db, "--study", "k",
+            "--tracks", "shuttlerun,circle", "--seeds", "0", "--steps", "40960", "--eval-every", "40960",
+            "--heartbeat", "1", "--results", str(results), "--runs", str(tmp_path / "runs"),
+            "--fix=n_envs=16", "--fix=n_steps=64", "--fix=n_epochs=1"]
+    worker = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while not results.is_file() and worker.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    worker.kill()
+    worker.wait()
+    assert worker.returncode == -9, "the worker ended before its first cell was recorded"
+    (first,) = json.loads(results.read_text())["cells"]
+    assert first["track"] == "shuttlerun"
+    (killed,) = optuna.load_study(study_name="k", storage=db).trials
+    assert killed.state.name == "RUNNING"
+    time.sleep(6)  # past the grace period of 5 heartbeats
+    res = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    trials = optuna.load_study(study_name="k", storage=db).trials
+    assert [t.state.name for t in trials[:2]] == ["FAIL", "COMPLETE"] and trials[1].params == killed.params
+    a, b = trials[1].user_attrs["cells"]
+    assert a["reused"] and a["checkpoints"] == [[c["steps"], c["gates"]] for c in first["checkpoints"]]
+    assert not b["reused"] and b["track"] == "circle"
+    assert [r["track"] for r in json.loads(results.read_text())["cells"]] == ["shuttlerun", "circle"]
+
+
 def test_study_objective_runs_and_resumes_from_its_database(tmp_path):
     pytest.importorskip("optuna")
     args = [sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", f"sqlite:///{tmp_path}/s.db",
