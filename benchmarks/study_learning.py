@@ -15,17 +15,19 @@ gates at --steps as a fraction of that track's target (circle 54, figure8 45, sl
 shuttlerun 10): 1.0 means every seed of every track met its target. After each cell the
 running worst is reported, so optuna's median pruner stops a trial whose worst is already below
 the median of earlier trials at the same cell (put the hard tracks first). Every cell's gates
-are stored with the trial (user attribute "cells"), and with --results every cell's whole record
-goes to a results file like grid_learning.py's. A cell whose very training (same settings, seed,
+are stored with the trial (user attribute "cells"), and with --results the whole record of every
+cell a trial trains goes to a results file like grid_learning.py's. A cell whose very training (same settings, seed,
 budget and evaluations, under whatever recipe name) is already in --results or a --reuse file is
 taken from there instead of trained again (marked * in --summary).
 
 The study lives in the --storage database (SQLite: resumable, and readable with optuna's own
 tools, e.g. `optuna trials --storage ... --study-name ...` or optuna-dashboard). Rerunning the
-command adds --trials more trials. A worker beats a heartbeat into the database; the trial of a
-worker killed mid-way is failed by the next worker and enqueued again with its parameters (at most
-MAX_RETRY times), and with --results the cells it had finished are not trained again. Trials of
-workers that ran without a heartbeat (before it was added) are requeued with `--fail-stale`.
+command adds --trials more trials. A worker beats a heartbeat into the database (--heartbeat s);
+the trial of a worker killed mid-way, silent for 5 heartbeats, is failed by the next worker that
+starts a trial or finishes a cell, and enqueued again with its parameters (at most MAX_RETRY
+times; behind the trials already waiting), and with --results the cells it had finished are not
+trained again. Trials of workers that ran without a heartbeat (before it was added) are requeued
+with `--fail-stale`, while no other worker runs.
 --summary prints the trials, the best one and the parameter importances (with --plot FILE, a bar
 chart of them).
 """
@@ -147,12 +149,13 @@ def make_objective(args, fixed: dict):
         overrides = {**SPACES[args.space](trial, rollout), **fixed}
         TrainConfig(recipe=args.base, steps=args.steps, **overrides)  # refuse a bad draw before training
         trial.set_user_attr("overrides", overrides)
+        trial.set_user_attr("cells", [])  # a retried trial starts with its own cells, not its failed run's
         worst, cells = math.inf, []
         for i, (track, body, seed) in enumerate(objective_cells(args)):
             cell = Cell(recipe=args.base, track=track, seed=seed, body=body, physics=args.physics, steps=args.steps,
                         eval_every=args.eval_every, overrides=freeze(overrides))
             known = [r for path in ([args.results] if args.results else []) + args.reuse for r in load_results(path)]
-            record = find_record(known, cell)
+            record = find_record(known, cell, threads=args.threads)
             reused = record is not None
             if record is None:
                 out = Path(args.runs) / args.study / f"trial{trial.number:04d}" / \
@@ -165,6 +168,7 @@ def make_objective(args, fixed: dict):
                           "checkpoints": [[c["steps"], c["gates"]] for c in record["checkpoints"]],
                           "train_gates_per_12s": record["train_gates_per_12s"], "seconds": record["seconds"]})
             trial.set_user_attr("cells", cells)
+            fail_stale(trial.study)  # another worker's trial whose worker died: failed, enqueued again
             worst = min(worst, gates / TARGETS.get(track, 1))
             trial.report(worst, i)
             if trial.should_prune():
@@ -172,6 +176,43 @@ def make_objective(args, fixed: dict):
         return worst
 
     return objective
+
+
+def fail_stale(study) -> None:
+    """optuna's fail_stale_trials (experimental since 2.9, its warning silenced)."""
+    import warnings
+
+    import optuna
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+
+
+def retry_callback(max_retry: int):
+    """optuna's callback that enqueues a stale trial again (renamed in optuna 4.9: both spellings)."""
+    import optuna
+
+    cls = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None) or \
+        optuna.storages.RetryFailedTrialCallback
+    return cls(max_retry=max_retry)
+
+
+def open_storage(url: str, heartbeat: int):
+    """The study's RDB storage: a heartbeat every `heartbeat` s, a trial silent for 5 of them
+    failed and enqueued again, and SQLite given 60 s to wait for another worker's lock."""
+    import optuna
+
+    kwargs = {"heartbeat_interval": heartbeat, "grace_period": 5 * heartbeat}
+    callback = retry_callback(MAX_RETRY)
+    import inspect
+
+    if "heartbeat_stale_trial_callback" in inspect.signature(optuna.storages.RDBStorage).parameters:
+        kwargs["heartbeat_stale_trial_callback"] = callback
+    else:  # optuna < 4.9
+        kwargs["failed_trial_callback"] = callback
+    engine = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else None
+    return optuna.storages.RDBStorage(url, engine_kwargs=engine, **kwargs), callback
 
 
 def summary(study, plot: str | None) -> None:
@@ -245,17 +286,16 @@ def main(argv=None) -> int:
     if args.storage.startswith("sqlite:///"):
         Path(args.storage[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
     pruner = optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
-    retry = optuna.storages.RetryFailedTrialCallback(max_retry=MAX_RETRY)
-    # a worker beats every --heartbeat s; a trial whose worker fell silent (killed) is failed by the next
-    # worker that asks for a trial and enqueued again with its parameters (its finished cells, with
-    # --results, come back from the results file)
-    storage = optuna.storages.RDBStorage(args.storage, heartbeat_interval=args.heartbeat,
-                                         grace_period=5 * args.heartbeat, failed_trial_callback=retry)
+    # a worker beats every --heartbeat s; a trial whose worker fell silent (killed) is failed by another
+    # worker and enqueued again with its parameters (its finished cells, with --results, come back)
+    storage, retry = open_storage(args.storage, args.heartbeat)
     study = optuna.create_study(study_name=args.study, storage=storage, direction="maximize",
                                 pruner=pruner, load_if_exists=True)
-    # seeded by the trials so far: reproducible, and a resumed study does not redraw its first trials
+    # seeded by the trials so far and the process: a resumed study does not redraw its first trials, and
+    # two workers started together do not draw the same
     study = optuna.create_study(study_name=args.study, storage=storage, direction="maximize",
-                                sampler=optuna.samplers.TPESampler(seed=len(study.trials)), pruner=pruner,
+                                sampler=optuna.samplers.TPESampler(seed=len(study.trials) * 100_003 + os.getpid()),
+                                pruner=pruner,
                                 load_if_exists=True)
     if args.summary:
         summary(study, args.plot)
@@ -263,17 +303,24 @@ def main(argv=None) -> int:
     if args.fail_stale:
         for t in study.trials:
             if t.state == optuna.trial.TrialState.RUNNING:
-                study.tell(t.number, state=optuna.trial.TrialState.FAIL)
-                retry(study, study.trials[t.number])
+                failed = study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+                retried = {n for x in study.trials for n in x.system_attrs.get("retry_history", [])}
+                if failed.state == optuna.trial.TrialState.FAIL and failed.number not in retried:
+                    retry(study, failed)  # not if its heartbeat's callback enqueued it already
     fixed = {}
     for kv in args.fix:
         k, v = kv.split("=", 1)
         fixed[k] = json.loads(v)
     if args.space == "focus" and not study.trials:
         for lead in LEADS:
-            study.enqueue_trial(lead)
+            study.enqueue_trial(lead, skip_if_exists=True)  # a worker started at the same moment
     study.set_user_attr("setup", {k: v for k, v in vars(args).items() if k not in ("trials", "summary", "plot")})
-    study.optimize(make_objective(args, fixed), n_trials=args.trials)
+    try:
+        study.optimize(make_objective(args, fixed), n_trials=args.trials)
+    except optuna.exceptions.UpdateFinishedTrialError as err:  # our heartbeat went silent: another worker failed it
+        print(f"this worker's trial was failed by another worker (its heartbeat fell silent) and is enqueued "
+              f"again; its finished cells are in --results: {err}", file=sys.stderr)
+        return 3
     summary(study, None)
     return 0
 

@@ -233,16 +233,24 @@ def test_cell_keys_follow_the_settings_not_the_recipes_name():
 
 
 def test_a_record_stands_for_the_same_training_whatever_its_overrides_spell():
-    """find_record: the race recipe spelled as paper + overrides, with ints for floats, finds race's
-    record; another seed, budget, track or setting does not."""
+    """find_record: a record of the race recipe spelled as paper + overrides, with ints for floats
+    (another digest, so its key differs), is race's training; another seed, budget, track,
+    evaluation, physics, body, setting or thread count is not."""
     spelled = {k: (int(v) if isinstance(v, float) and v.is_integer() else list(v) if isinstance(v, tuple) else v)
                for k, v in RECIPES["race"].settings.items() if v != RECIPES["paper"][k]}
-    record = {"key": Cell("paper", "slalom", 0, steps=4096, overrides=freeze(spelled)).key,
-              "settings": json.loads(json.dumps({k: v for k, v in TrainConfig(recipe="race").to_dict().items()
+    assert any(isinstance(v, int) and not isinstance(v, bool) for v in spelled.values())
+    as_paper = Cell("paper", "slalom", 0, steps=4096, overrides=freeze(spelled))
+    record = {"key": as_paper.key, "threads": 1,  # what run_cell writes
+              "settings": json.loads(json.dumps({k: v for k, v in as_paper.config().to_dict().items()
                                                  if k not in RUN_FIELDS}))}
-    assert find_record([record], Cell("race", "slalom", 0, steps=4096)) is record
+    race = Cell("race", "slalom", 0, steps=4096)
+    assert record["key"].rsplit("settings=", 1)[1] != race.key.rsplit("settings=", 1)[1]
+    assert find_record([record], race) is record and find_record([record], race, threads=1) is record
+    assert find_record([record], race, threads=2) is None
     for other in (Cell("race", "slalom", 1, steps=4096), Cell("race", "slalom", 0, steps=8192),
                   Cell("race", "circle", 0, steps=4096), Cell("race", "slalom", 0, steps=4096, eval_every=2048),
+                  Cell("race", "slalom", 0, steps=4096, physics="realistic"),
+                  Cell("race", "slalom", 0, steps=4096, body="quadcopter"),
                   Cell("race", "slalom", 0, steps=4096, overrides=(("gamma", 0.99),))):
         assert find_record([record], other) is None, other
 
@@ -302,6 +310,34 @@ def test_a_trial_killed_mid_way_is_retried_and_keeps_its_finished_cells(tmp_path
     assert a["reused"] and a["checkpoints"] == [[c["steps"], c["gates"]] for c in first["checkpoints"]]
     assert not b["reused"] and b["track"] == "circle"
     assert [r["track"] for r in json.loads(results.read_text())["cells"]] == ["shuttlerun", "circle"]
+    retried = tmp_path / "runs" / "k" / f"trial{trials[1].number:04d}"
+    assert (retried / "circle-hexacopter-seed0").is_dir() and not (retried / "shuttlerun-hexacopter-seed0").exists()
+
+
+def test_fail_stale_requeues_a_trial_whose_worker_had_no_heartbeat(tmp_path):
+    """A trial left RUNNING by a worker without a heartbeat: --fail-stale fails it and enqueues its
+    parameters again, once."""
+    pytest.importorskip("optuna")
+    import optuna
+
+    sys.path.insert(0, str(BENCHMARKS))
+    from study_learning import LEADS, suggest_focus
+
+    db = f"sqlite:///{tmp_path}/s.db"
+    args = [sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", db, "--study", "s", "--space", "focus",
+            "--tracks", "shuttlerun", "--seeds", "0", "--steps", "1024", "--eval-every", "1024",
+            "--runs", str(tmp_path / "runs"), "--fix=n_envs=16", "--fix=n_steps=64"]
+    res = subprocess.run(args + ["--trials", "0"], capture_output=True, text=True, timeout=300)  # enqueues LEADS
+    assert res.returncode == 0, res.stderr[-2000:]
+    study = optuna.load_study(study_name="s", storage=db)  # no heartbeat
+    orphan = study.ask()
+    suggest_focus(orphan, 1024)  # a worker drew lead 0, then died
+    res = subprocess.run(args + ["--trials", "1", "--fail-stale"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    trials = optuna.load_study(study_name="s", storage=db).trials
+    assert trials[0].state.name == "FAIL" and trials[1].state.name == "COMPLETE" and trials[1].params == LEADS[1]
+    again = [t for t in trials if t.system_attrs.get("retry_history") == [0]]
+    assert len(again) == 1 and again[0].state.name == "WAITING" and again[0].params == LEADS[0]
 
 
 def test_study_objective_runs_and_resumes_from_its_database(tmp_path):

@@ -130,13 +130,15 @@ def load_results(path) -> list[dict]:
     return json.loads(path.read_text())["cells"] if path.is_file() else []
 
 
-def find_record(records, cell: Cell) -> dict | None:
+def find_record(records, cell: Cell, threads: int | str | None = None) -> dict | None:
     """The record of a training the same as `cell`'s, or None: the same body, track, physics,
     seed, budget and evaluations, and settings equal in value (3 and 3.0 alike), whatever recipe
-    name and overrides spelled them."""
-    where = cell.key.split("|")[1:-1]  # physics, track, body, seed, steps, every
+    name and overrides spelled them; with an int `threads`, trained on that many threads too (torch's
+    sums change with them)."""
+    where = cell.key.rsplit("|", 7)[1:-1]  # physics, track, body, seed, steps, every
     settings = json.loads(json.dumps({k: v for k, v in cell.config().to_dict().items() if k not in RUN_FIELDS}))
-    return next((r for r in records if r["key"].split("|")[-7:-1] == where and r.get("settings") == settings), None)
+    return next((r for r in records if r["key"].rsplit("|", 7)[1:-1] == where and r.get("settings") == settings
+                 and (not isinstance(threads, int) or r.get("threads") == threads)), None)
 
 
 def append_result(path, record: dict) -> None:
