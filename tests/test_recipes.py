@@ -205,6 +205,22 @@ def test_a_grid_cell_records_keep_best_gates_per_budget(tmp_path):
     assert "| paper+batch_size=256" in text and "worst (worst/median)" in text
 
 
+def test_the_table_groups_one_training_spelled_two_ways_under_its_shortest_label():
+    def rec(label, seed, settings, gates):
+        return {"label": label, "physics": "paper", "track": "slalom", "body": "hexacopter", "seed": seed,
+                "steps": 8192, "rollout": 1024, "checkpoints": [{"steps": 8192, "gates": gates}],
+                "train_gates_per_12s": 1.0, "train_episode_s": 1.0, "settings": settings}
+
+    a = rec("race+gate_bonus=3", 1, {"gate_bonus": 3, "net_arch": [64, 64], "hover_bias": True}, 30)
+    b = rec("race+gate_bonus=3.0+hover_bias=true", 0, {"gate_bonus": 3.0, "net_arch": [64.0, 64], "hover_bias": True},
+            20)
+    c = rec("race", 0, {"gate_bonus": 0.0, "net_arch": [64, 64], "hover_bias": True}, 10)
+    text = table([b, a, c], (8192,))
+    rows = [line for line in text.splitlines()[2:]]
+    assert [r.split(" | ")[0] for r in rows] == ["| race"] * 2 + ["| race+gate_bonus=3"] * 3
+    assert "| race+gate_bonus=3 | slalom | hexacopter | worst (worst/median) | **20** (0.80) |" in text
+
+
 def test_grid_queues_side_by_side_append_to_one_results_file_without_losing_a_record(tmp_path):
     """Two grid queues (processes) append to one results file at once: every record survives."""
     results, go = tmp_path / "grid.json", tmp_path / "go"

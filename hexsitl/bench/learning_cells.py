@@ -160,6 +160,27 @@ def append_result(path, record: dict) -> None:
         tmp.replace(path)
 
 
+def _canonical(record: dict) -> str:
+    """A record's training settings as text equal for equal values (3 and 3.0 alike); its label for a
+    record without settings."""
+    settings = record.get("settings")
+    if settings is None:
+        return "label:" + record["label"]
+
+    def norm(v):
+        if isinstance(v, bool) or v is None or isinstance(v, str):
+            return v
+        if isinstance(v, (int, float)):
+            return float(v)
+        if isinstance(v, (list, tuple)):
+            return [norm(x) for x in v]
+        if isinstance(v, dict):
+            return {k: norm(x) for k, x in v.items()}
+        return v
+
+    return json.dumps(norm(settings), sort_keys=True)
+
+
 def table(records, budgets=BUDGETS, optima: dict | None = None) -> str:
     """Markdown table: a row per (label, physics, track, body, seed), gates at each budget, then a
     worst/median row per (label, physics, track, body).
@@ -170,9 +191,15 @@ def table(records, budgets=BUDGETS, optima: dict | None = None) -> str:
            + " | training: gates per 12 s, episode s |" + (" median, worst / optimum |" if optima is not None else "") \
            + "\n|" + "---|" * (5 + len(budgets) + (optima is not None)) + "\n"
     rows = []
+    # one group per training setting (equal in value), named by its shortest label: a study's cell and a
+    # grid's cell of one recipe spelled two ways are seeds of one group
+    same: dict[str, str] = {}
+    for r in records:
+        name = same.setdefault(_canonical(r), r["label"])
+        same[_canonical(r)] = min(name, r["label"], key=lambda x: (len(x), x))
     groups: dict[tuple, list[dict]] = {}
-    for r in sorted(records, key=lambda r: (r["label"], r["physics"], r["track"], r["body"], r["seed"])):
-        groups.setdefault((r["label"], r["physics"], r["track"], r["body"]), []).append(r)
+    for r in sorted(records, key=lambda r: (same[_canonical(r)], r["physics"], r["track"], r["body"], r["seed"])):
+        groups.setdefault((same[_canonical(r)], r["physics"], r["track"], r["body"]), []).append(r)
     for (label, physics, track, body), rs in groups.items():
         name = label if physics == "paper" else f"{label} ({physics})"
         for r in rs:
