@@ -13,8 +13,9 @@ track x body x seed (hexsitl.bench.learning_cells: keep-best, the paper's fitnes
 the track's start at rest evaluated every --eval-every steps). Its value is the WORST cell's
 gates at --steps as a fraction of that track's target (circle 54, figure8 45, slalom 40,
 shuttlerun 10): 1.0 means every seed of every track met its target. After each cell the
-running worst is reported, so optuna's median pruner stops a trial whose worst is already below
-the median of earlier trials at the same cell (put the hard tracks first). Every cell's gates
+running worst, capped at 1.0, is reported, so optuna's median pruner stops a trial whose worst is
+already below the median of earlier trials at the same cell (put the hard tracks first), but never
+one whose every cell so far met its target. Every cell's gates
 are stored with the trial (user attribute "cells"), and with --results the whole record of every
 cell a trial trains goes to a results file like grid_learning.py's. A cell whose very training (same settings, seed,
 budget and evaluations, under whatever recipe name) is already in --results or a --reuse file is
@@ -170,7 +171,7 @@ def make_objective(args, fixed: dict):
             trial.set_user_attr("cells", cells)
             fail_stale(trial.study)  # another worker's trial whose worker died: failed, enqueued again
             worst = min(worst, gates / TARGETS.get(track, 1))
-            trial.report(worst, i)
+            trial.report(min(worst, 1.0), i)  # capped: a cell that met its target never prunes the trial
             if trial.should_prune():
                 raise optuna.TrialPruned()
         return worst

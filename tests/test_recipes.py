@@ -330,6 +330,38 @@ def test_a_trial_killed_mid_way_is_retried_and_keeps_its_finished_cells(tmp_path
     assert (retried / "circle-hexacopter-seed0").is_dir() and not (retried / "shuttlerun-hexacopter-seed0").exists()
 
 
+def test_a_cell_past_its_target_reports_1_and_never_prunes(tmp_path):
+    """The pruner sees the running worst capped at 1 (a met target is no reason to stop a trial),
+    the trial's value is the uncapped worst: a measured 30-gate shuttlerun cell (target 10)."""
+    pytest.importorskip("optuna")
+    import optuna
+
+    sys.path.insert(0, str(BENCHMARKS))
+    from study_learning import LEADS, suggest_focus
+
+    fixed = {"n_envs": 16, "n_steps": 64}
+
+    class Draw:  # what optuna's enqueued lead 0 draws
+        def suggest_categorical(self, name, choices):
+            return LEADS[0][name]
+
+    cell = Cell(recipe="race", track="shuttlerun", seed=0, steps=1024, eval_every=1024,
+                overrides=freeze({**suggest_focus(Draw(), 16 * 64), **fixed}))
+    measured = {"key": cell.key, "threads": 1, "steps": 1024, "rollout": 1024, "seconds": 1.0,
+                "checkpoints": [{"steps": 1024, "gates": 30}], "train_gates_per_12s": 30.0,
+                "settings": json.loads(json.dumps({k: v for k, v in cell.config().to_dict().items()
+                                                   if k not in RUN_FIELDS}))}
+    (tmp_path / "m.json").write_text(json.dumps({"cells": [measured]}))
+    db = f"sqlite:///{tmp_path}/p.db"
+    res = subprocess.run([sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", db, "--study", "p",
+                          "--space", "focus", "--tracks", "shuttlerun", "--seeds", "0", "--steps", "1024",
+                          "--eval-every", "1024", "--reuse", str(tmp_path / "m.json"), "--runs", str(tmp_path / "r"),
+                          "--fix=n_envs=16", "--fix=n_steps=64"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    (t,) = [t for t in optuna.load_study(study_name="p", storage=db).trials if t.state.name == "COMPLETE"]
+    assert t.user_attrs["cells"][0]["reused"] and t.intermediate_values == {0: 1.0} and t.value == 3.0
+
+
 def test_fail_stale_requeues_a_trial_whose_worker_had_no_heartbeat(tmp_path):
     """A trial left RUNNING by a worker without a heartbeat: --fail-stale fails it and enqueues its
     parameters again, once."""
