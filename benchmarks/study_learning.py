@@ -13,9 +13,9 @@ track x body x seed (hexsitl.bench.learning_cells: keep-best, the paper's fitnes
 the track's start at rest evaluated every --eval-every steps). Its value is the WORST cell's
 gates at --steps as a fraction of that track's target (circle 54, figure8 45, slalom 40,
 shuttlerun 10): 1.0 means every seed of every track met its target. After each cell the
-running worst, capped at 1.0, is reported, so optuna's median pruner stops a trial whose worst is
-already below the median of earlier trials at the same cell (put the hard tracks first), but never
-one whose every cell so far met its target. Every cell's gates
+running worst is reported, and a median pruner stops a trial whose worst is already below the
+median of the completed trials' at the same cell (put the hard tracks first), every value capped
+at 1.0 first, so a trial whose every cell so far met its target is never stopped. Every cell's gates
 are stored with the trial (user attribute "cells"), and with --results the whole record of every
 cell a trial trains goes to a results file like grid_learning.py's. A cell whose very training (same settings, seed,
 budget and evaluations, under whatever recipe name) is already in --results or a --reuse file is
@@ -171,12 +171,34 @@ def make_objective(args, fixed: dict):
             trial.set_user_attr("cells", cells)
             fail_stale(trial.study)  # another worker's trial whose worker died: failed, enqueued again
             worst = min(worst, gates / TARGETS.get(track, 1))
-            trial.report(min(worst, 1.0), i)  # capped: a cell that met its target never prunes the trial
+            trial.report(worst, i)
             if trial.should_prune():
                 raise optuna.TrialPruned()
         return worst
 
     return objective
+
+
+def capped_median_pruner(n_startup_trials: int):
+    """optuna's median rule on values capped at 1.0: a trial is stopped when its running worst is
+    below the median of the completed trials' at the same cell, every value capped at 1.0 first
+    (a cell past its target is as good as one that just met it, so it never prunes a trial)."""
+    import statistics
+
+    import optuna
+
+    class CappedMedianPruner(optuna.pruners.BasePruner):
+        def prune(self, study, trial) -> bool:
+            step = trial.last_step
+            if step is None:
+                return False
+            done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+            others = [min(t.intermediate_values[step], 1.0) for t in done if step in t.intermediate_values]
+            if len(done) < n_startup_trials or not others:
+                return False
+            return min(trial.intermediate_values[step], 1.0) < statistics.median(others)
+
+    return CappedMedianPruner()
 
 
 def fail_stale(study) -> None:
@@ -286,7 +308,7 @@ def main(argv=None) -> int:
         return 2
     if args.storage.startswith("sqlite:///"):
         Path(args.storage[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
-    pruner = optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
+    pruner = capped_median_pruner(n_startup_trials=3)
     # a worker beats every --heartbeat s; a trial whose worker fell silent (killed) is failed by another
     # worker and enqueued again with its parameters (its finished cells, with --results, come back)
     storage, retry = open_storage(args.storage, args.heartbeat)

@@ -330,9 +330,10 @@ def test_a_trial_killed_mid_way_is_retried_and_keeps_its_finished_cells(tmp_path
     assert (retried / "circle-hexacopter-seed0").is_dir() and not (retried / "shuttlerun-hexacopter-seed0").exists()
 
 
-def test_a_cell_past_its_target_reports_1_and_never_prunes(tmp_path):
-    """The pruner sees the running worst capped at 1 (a met target is no reason to stop a trial),
-    the trial's value is the uncapped worst: a measured 30-gate shuttlerun cell (target 10)."""
+def test_a_cell_past_its_target_never_prunes_its_trial(tmp_path):
+    """The pruner compares running worsts capped at 1 (a met target is no reason to stop a trial),
+    the trial's value is the uncapped worst: a measured 30-gate shuttlerun cell (target 10) after
+    three completed trials whose first cells scored more (40, 50, 60 gates) is not pruned."""
     pytest.importorskip("optuna")
     import optuna
 
@@ -353,13 +354,18 @@ def test_a_cell_past_its_target_reports_1_and_never_prunes(tmp_path):
                                                    if k not in RUN_FIELDS}))}
     (tmp_path / "m.json").write_text(json.dumps({"cells": [measured]}))
     db = f"sqlite:///{tmp_path}/p.db"
+    before = optuna.create_study(study_name="p", storage=db, direction="maximize")
+    for gates in (40, 50, 60):
+        before.add_trial(optuna.trial.create_trial(value=gates / 10, intermediate_values={0: gates / 10}))
+    before.enqueue_trial(LEADS[0])
     res = subprocess.run([sys.executable, str(BENCHMARKS / "study_learning.py"), "--storage", db, "--study", "p",
                           "--space", "focus", "--tracks", "shuttlerun", "--seeds", "0", "--steps", "1024",
                           "--eval-every", "1024", "--reuse", str(tmp_path / "m.json"), "--runs", str(tmp_path / "r"),
                           "--fix=n_envs=16", "--fix=n_steps=64"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
-    (t,) = [t for t in optuna.load_study(study_name="p", storage=db).trials if t.state.name == "COMPLETE"]
-    assert t.user_attrs["cells"][0]["reused"] and t.intermediate_values == {0: 1.0} and t.value == 3.0
+    t = optuna.load_study(study_name="p", storage=db).trials[3]
+    assert t.state.name == "COMPLETE" and t.user_attrs["cells"][0]["reused"]
+    assert t.intermediate_values == {0: 3.0} and t.value == 3.0
 
 
 def test_fail_stale_requeues_a_trial_whose_worker_had_no_heartbeat(tmp_path):
