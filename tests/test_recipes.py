@@ -215,10 +215,16 @@ def test_the_table_groups_one_training_spelled_two_ways_under_its_shortest_label
     b = rec("race+gate_bonus=3.0+hover_bias=true", 0, {"gate_bonus": 3.0, "net_arch": [64.0, 64], "hover_bias": True},
             20)
     c = rec("race", 0, {"gate_bonus": 0.0, "net_arch": [64, 64], "hover_bias": True}, 10)
+    for r, digest in ((a, "aaaa"), (b, "bbbb"), (c, "cccc")):
+        r["key"] = f"{r['label']}|paper|slalom|hexacopter|seed={r['seed']}|steps=8192|every=8192|settings={digest}"
     text = table([b, a, c], (8192,))
     rows = [line for line in text.splitlines()[2:]]
     assert [r.split(" | ")[0] for r in rows] == ["| race"] * 2 + ["| race+gate_bonus=3"] * 3
     assert "| race+gate_bonus=3 | slalom | hexacopter | worst (worst/median) | **20** (0.80) |" in text
+    # a recipe that changed: the old and the new "race" are two groups, told apart by their digests
+    new_race = dict(c, label="race", seed=1, settings=dict(c["settings"], gate_bonus=3.0), key=c["key"][:-4] + "dddd")
+    names = {line.split(" | ")[0] for line in table([c, new_race, a], (8192,)).splitlines()[2:]}
+    assert names == {"| race [settings cccc]", "| race [settings dddd]"}
 
 
 def test_grid_queues_side_by_side_append_to_one_results_file_without_losing_a_record(tmp_path):

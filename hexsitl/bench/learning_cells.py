@@ -197,6 +197,12 @@ def table(records, budgets=BUDGETS, optima: dict | None = None) -> str:
     for r in records:
         name = same.setdefault(_canonical(r), r["label"])
         same[_canonical(r)] = min(name, r["label"], key=lambda x: (len(x), x))
+    # a name two settings share (a recipe that changed: old and new "race") gets its settings digest
+    taken: dict[str, int] = {}
+    for name in same.values():
+        taken[name] = taken.get(name, 0) + 1
+    digest = {c: next(r["key"].rsplit("settings=", 1)[-1] for r in records if _canonical(r) == c) for c in same}
+    same = {c: n if taken[n] == 1 else f"{n} [settings {digest[c]}]" for c, n in same.items()}
     groups: dict[tuple, list[dict]] = {}
     for r in sorted(records, key=lambda r: (same[_canonical(r)], r["physics"], r["track"], r["body"], r["seed"])):
         groups.setdefault((same[_canonical(r)], r["physics"], r["track"], r["body"]), []).append(r)

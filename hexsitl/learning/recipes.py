@@ -67,7 +67,7 @@ PAPER = _recipe("paper", "the paper's network, reward and training starts, hexsi
 
 #: the candidate improvements (docs/learning.md, "Recipes", lists each difference and why)
 RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts, the fitness box, "
-               "4x the updates, keep-best", {
+               "4x the updates, a gate bonus, keep-best", {
     **PAPER.settings,
     # a quarter of the episodes start where the fitness flight starts, exactly (at rest, level)
     "rest_start": 0.25,
@@ -82,6 +82,10 @@ RACE = _recipe("race", "candidate: hover bias, less action noise, fitness starts
     # of 5 of 8192): worst seed at 4 M steps 11 / 19 gates on shuttlerun / slalom against 2 / 4
     "n_epochs": 10,
     "batch_size": 4096,
+    # 3 reward per gate passed on top of the paper's reward (its main term stays): at 8 M steps,
+    # seeds 0-2, circle 70 / 63 / 59, figure8 55 / 49 / 45, slalom 35 / 34 / 40, shuttlerun
+    # 29 / 24 / 31 gates, against 39 / 47 / 38, 23 / 36 / 20 and seed 0's 29 and 27 without it
+    "gate_bonus": 3.0,
     "keep_best_every": 1_000_000,
 })
 
