@@ -102,7 +102,8 @@ FOCUS = {
 #: how often a trial killed mid-way is enqueued again (a trial that kills its worker every time stops)
 MAX_RETRY = 2
 
-#: the leads the focused study starts with (enqueued in this order before the sampler draws): race itself,
+#: the leads the focused study starts with (enqueued in this order before the sampler draws): race itself
+#: as it was when the study began (without the gate bonus of 3 it took from lead 4, focus-8M's best trial),
 #: race with the paper's noise (log std 0), with the paper's update count (5 epochs of 4 minibatches), with
 #: both (the paper's PPO on race's starts, box and hover bias), race with the gate bonus of 3, and the last
 #: with the gate bonus of 3
