@@ -36,10 +36,13 @@ chart of them).
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import os
+import statistics
 import sys
+import warnings
 from pathlib import Path
 
 from hexsitl.bench.learning_cells import (
@@ -184,8 +187,6 @@ def capped_median_pruner(n_startup_trials: int):
     """optuna's median rule on values capped at 1.0: a trial is stopped when its running worst is
     below the median of the completed trials' at the same cell, every value capped at 1.0 first
     (a cell past its target is as good as one that just met it, so it never prunes a trial)."""
-    import statistics
-
     import optuna
 
     class CappedMedianPruner(optuna.pruners.BasePruner):
@@ -204,8 +205,6 @@ def capped_median_pruner(n_startup_trials: int):
 
 def fail_stale(study) -> None:
     """optuna's fail_stale_trials (experimental since 2.9, its warning silenced)."""
-    import warnings
-
     import optuna
 
     with warnings.catch_warnings():
@@ -229,8 +228,6 @@ def open_storage(url: str, heartbeat: int):
 
     kwargs = {"heartbeat_interval": heartbeat, "grace_period": 5 * heartbeat}
     callback = retry_callback(MAX_RETRY)
-    import inspect
-
     if "heartbeat_stale_trial_callback" in inspect.signature(optuna.storages.RDBStorage).parameters:
         kwargs["heartbeat_stale_trial_callback"] = callback
     else:  # optuna < 4.9
